@@ -257,12 +257,6 @@ def evaluate_outputs(spec: Any, outputs: Sequence[Output], document: str, parame
     return out
 
 
-def sweep_spec(sweep: Mapping[str, Any]) -> Any:
-    from problems import validate
-
-    return validate(sweep["spec"])
-
-
 _values_cache: "OrderedDict[tuple[int, str, tuple[str, ...]], list[Any]]" = OrderedDict()
 
 
@@ -293,14 +287,14 @@ def summary(spec: Any, sweep: Mapping[str, Any], etags: Mapping[int, str], fetch
     return {"columns": columns, "rows": rows}
 
 
-def member_status(member: Mapping[str, Any], unit: Mapping[str, Any]) -> str:
-    return member["status"]
-
-
 def resource(sweep: Mapping[str, Any], table: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    unit, members = sweep["unit"], sweep["members"]
+    """The sweep as the API shows it; without ``members`` (a listing's sweep has only their
+    ``counts``) the resource has no ``members`` either."""
+    unit, members = sweep["unit"], sweep.get("members")
     counts: dict[str, int] = {}
-    for m in members:
+    if members is None:
+        counts = dict(sweep["counts"])
+    for m in members or ():
         counts[m["status"]] = counts.get(m["status"], 0) + 1
     base = f"/sweeps/{sweep['id']}"
     out: dict[str, Any] = {
@@ -310,13 +304,14 @@ def resource(sweep: Mapping[str, Any], table: Mapping[str, Any] | None = None) -
         "finished_at": job_logic.iso(unit["finished_at"]), "cancel_requested": unit["cancel_requested"],
         "progress": unit["progress"] or {}, "result": unit["result"], "error": unit["error"],
         "counts": counts, "unit": unit["id"],
-        "members": [{"index": m["sweep_index"], "id": m["id"], "status": m["status"],
-                     "parameters": {n: m["parameters"].get(n) for n in sweep["grid"]},
-                     "result": m["result"], "error": m["error"], "links": job_logic.links(m["id"])}
-                    for m in members],
         "links": {"self": base, "csv": f"{base}?format=csv", "events": f"{base}/events",
                   "cancel": f"{base}/cancel", "unit": f"/jobs/{unit['id']}", "viewer": f"{base}/viewer/"},
     }
+    if members is not None:
+        out["members"] = [{"index": m["sweep_index"], "id": m["id"], "status": m["status"],
+                           "parameters": {n: m["parameters"].get(n) for n in sweep["grid"]},
+                           "result": m["result"], "error": m["error"], "links": job_logic.links(m["id"])}
+                          for m in members]
     if table is not None:
         out["summary"] = dict(table)
     return out

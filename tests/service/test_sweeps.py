@@ -96,6 +96,36 @@ def test_sweeps_of_another_tenant_are_not_found(make_server):
         assert alice.get(f"/jobs/{sw['members'][0]['id']}").status_code == 200
 
 
+def test_sweeps_are_listed_newest_first_per_tenant_in_pages(make_server):
+    srv = make_server(workers=0, args=["--api-key", "alice=ka-0123456789abcdef", "--api-key",
+                                       "bob=kb-0123456789abcdef"]).start()
+    with srv.client(headers={"X-API-Key": "ka-0123456789abcdef"}) as alice, \
+            srv.client(headers={"X-API-Key": "kb-0123456789abcdef"}) as bob:
+        mine = [alice.post("/sweeps", json={"problem": "brachistochrone", "grid": {"xf": [1.0, 2.0, 3.0][:k]}})
+                .json()["id"] for k in (1, 2, 3)]
+        theirs = bob.post("/sweeps", json={"problem": "bunt", "grid": {"W": [0.0, 1.0]}}).json()["id"]
+        assert alice.post(f"/sweeps/{mine[1]}/cancel").status_code == 202
+        # Pages of two, newest first, each sweep once, with its members' counts (not the members).
+        seen, url = [], "/sweeps?limit=2"
+        while url:
+            page = alice.get(url).json()
+            assert len(page["items"]) <= 2
+            seen += page["items"]
+            url = page["next"]
+        assert [s["id"] for s in seen] == mine[::-1]
+        assert [s["counts"] for s in seen] == [{"queued": 3}, {"cancelled": 2}, {"queued": 1}]
+        assert [s["status"] for s in seen] == ["queued", "cancelled", "queued"]
+        assert all("members" not in s and s["links"]["self"] == f"/sweeps/{s['id']}" for s in seen)
+        # Filters; another tenant's sweeps are not listed.
+        queued = alice.get("/sweeps", params=[("status", "queued"), ("status", "running")]).json()
+        assert [s["id"] for s in queued["items"]] == [mine[2], mine[0]] and queued["next_cursor"] is None
+        assert alice.get("/sweeps", params={"problem": "bunt"}).json()["items"] == []
+        assert [s["id"] for s in bob.get("/sweeps").json()["items"]] == [theirs]
+        r = alice.get("/sweeps", params={"cursor": "not-a-cursor"})
+        assert r.status_code == 422 and r.json()["errors"][0]["path"] == "query.cursor"
+        assert alice.get("/sweeps", params={"status": "lost"}).status_code == 422
+
+
 # ------------------------------------------------------------------ solves
 @pytest.mark.solve
 def test_cancel_of_a_running_sweep_cancels_its_members(server):

@@ -17,8 +17,9 @@ from ...errors import Conflict, NotFound
 from ...store import TERMINAL
 from ...store import sweeps as sw
 from ..deps import Runtime, errors, rate_limit, runtime, tenant
+from ..schemas import PROBLEM_NAME, JobStatus
 from ..sse import event_stream, resume_from
-from ..schemas import PROBLEM_NAME
+from .jobs import _cursor, _uncursor
 
 router = APIRouter(tags=["sweeps"])
 
@@ -118,6 +119,29 @@ def submit(body: SweepRequest, request: Request, response: Response, who: str = 
     rt.executor.notify()
     response.headers["Location"] = f"/sweeps/{sweep['id']}"
     return logic.resource(sweep)
+
+
+@router.get("/sweeps", summary="List sweeps, newest first",
+            description="Each sweep with its state (its unit of work's) and its members' `counts` by state; "
+                        "`GET /sweeps/{id}` has the members and the summary table. Filters combine with AND; "
+                        "`status` may be repeated. Pages are cut by `cursor`.",
+            responses=errors(422))
+def list_sweeps(request: Request, who: str = Depends(tenant),
+                status: Annotated[list[JobStatus] | None, Query(description="Only sweeps in these states.")] = None,
+                problem: Annotated[str | None, Query(max_length=64)] = None,
+                limit: Annotated[int, Query(ge=1, le=200)] = 50,
+                cursor: Annotated[str | None, Query(max_length=100)] = None) -> dict[str, Any]:
+    rt = runtime(request)
+    rows, nxt = sw.list_sweeps(rt.store, who, status=list(status) if status else None, problem=problem,
+                               before_unit_seq=_uncursor(cursor) if cursor else None, limit=limit)
+    page: dict[str, Any] = {"items": [logic.resource(r) for r in rows], "next_cursor": None, "next": None}
+    if nxt is not None:
+        from urllib.parse import urlencode
+
+        page["next_cursor"] = _cursor(nxt)
+        query = [(k, v) for k, v in request.query_params.multi_items() if k != "cursor"]
+        page["next"] = "/sweeps?" + urlencode(query + [("cursor", page["next_cursor"])])
+    return page
 
 
 @router.get("/sweeps/{sweep_id}", summary="A sweep: its members, their states and the summary table",
