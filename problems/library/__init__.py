@@ -38,3 +38,21 @@ def get(name: str) -> Spec:
 
 def text(name: str) -> str:
     return path(name).read_text()
+
+
+# ------------------------------------------------------------ closed-loop cases
+CASES = HERE / "closed_loop"
+
+
+def closed_loop_cases() -> list[str]:
+    """Names of the closed-loop cases (``closed_loop/<name>.yaml``)."""
+    return sorted(p.stem for p in CASES.glob("*.yaml"))
+
+
+def closed_loop_case(name: str) -> dict:
+    """A closed-loop case as its document: ``{title, description, problem, parameters,
+    options, closed_loop}``; raises ``KeyError`` for an unknown one."""
+    if name not in closed_loop_cases():
+        raise KeyError(name)
+    p = CASES / f"{name}.yaml"
+    return load_document(p.read_text(), p.name)

@@ -1,0 +1,262 @@
+"""Closed-loop jobs: a plant, a controller, a sampling period, checked against a spec.
+
+A closed loop flies a spec's optimal plan against a *plant* (the spec's own dynamics with
+optional parameter mismatch, additive disturbances on the state rates, an initial
+perturbation and measurement noise) under a *controller* that re-plans every sampling
+period: the spec itself as a receding- or shrinking-horizon OCP, or a linear MPC of the
+spec linearised about a trim point.  These models hold the description; the solvers'
+``solvers.closed_loop`` runs it.
+
+:func:`validate_closed_loop` checks a ``closed_loop`` mapping against the spec it will run
+on and reports every problem at its JSON path (``closed_loop.plant.disturbance.gamma``),
+with the column for expressions.  Expressions are parsed by :mod:`problems.expressions`
+and checked for the names they use; nothing is evaluated here.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal, Mapping
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from . import expressions as ex
+from .options import Options, apply_dotted
+from .spec import Spec
+from .validate import (RULE_PHASE, Scope, SpecError, SpecIssue, constant_environment, describe_names,
+                       format_path, global_kinds)
+
+ROOT = "closed_loop"
+MAX_STEPS = 5000
+
+NonNegative = Annotated[float, Field(ge=0)]
+Positive = Annotated[float, Field(gt=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Noise(_Strict):
+    """Gaussian measurement noise, reproducible from its seed."""
+
+    std: dict[str, NonNegative] = Field(
+        {}, description="State -> standard deviation of the noise added to its measurement.")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="Seed of numpy's random Generator.")
+
+
+class Plant(_Strict):
+    """How the plant differs from the controller's model."""
+
+    parameters: dict[str, float] = Field(
+        {}, description="Problem-parameter values the plant uses (the controller keeps the job's): mismatch.")
+    disturbance: dict[str, str] = Field(
+        {}, description="State -> expression added to its rate; may use t and the phase's names, "
+                        "e.g. '0.05*exp(-((t-10)/2)^2)'.")
+    perturbation: dict[str, float] = Field(
+        {}, description="State -> offset added to the plant's state when the loop starts.")
+    noise: Noise = Noise()
+
+
+class Horizon(_Strict):
+    """The OCP controller's prediction horizon."""
+
+    kind: Literal["receding", "shrinking"] = Field(
+        "shrinking", description="receding: [t, t + length]; shrinking: [t, the spec's final time].")
+    length: Positive | None = Field(None, description="Receding horizon length [s]; ignored when shrinking.")
+
+
+class SoftOutput(_Strict):
+    """An output kept in [lower, upper] by the linear MPC, with a penalised slack."""
+
+    expression: str = Field(description="Expression of the phase's states and controls.")
+    lower: float | None = None
+    upper: float | None = None
+    weight: Positive = Field(1e3, description="Penalty on the squared slack (and linear term).")
+
+
+class LinearMPC(_Strict):
+    """A QP on the spec linearised about ``trim`` and discretised exactly over the period."""
+
+    trim: dict[str, float] = Field(
+        {}, description="States and controls of the linearisation point; missing ones take the spec's "
+                        "initial value or guess.")
+    steps: int = Field(20, ge=1, le=500, description="Prediction steps N (the horizon is N periods).")
+    Q: dict[str, NonNegative] = Field({}, description="State -> weight on its squared deviation from trim.")
+    R: dict[str, NonNegative] = Field({}, description="Control -> weight on its squared deviation from trim.")
+    terminal: dict[str, NonNegative] = Field(
+        {}, description="State -> weight at the end of the horizon (default: the LQR's Riccati solution "
+                        "when empty).")
+    rate_limit: dict[str, Positive] = Field(
+        {}, description="Control -> largest change per period.")
+    soft_outputs: list[SoftOutput] = Field([], max_length=50)
+    solver: Literal["qpoases", "osqp"] = "qpoases"
+
+
+class Controller(_Strict):
+    kind: Literal["ocp", "linear-mpc"] = "ocp"
+    horizon: Horizon = Horizon()
+    linear_mpc: LinearMPC | None = None
+    options: dict[str, Any] = Field(
+        {}, description="Solver options of the re-solves, dotted keys as elsewhere (mesh.max_iterations=2).")
+
+
+class ClosedLoop(_Strict):
+    period: Positive = Field(description="Sampling period [s]: the control is held over each one.")
+    duration: Positive | None = Field(None, description="Length of the flight [s]; default: to the plan's end.")
+    start: float | None = Field(
+        None, description="Time on the open-loop plan at which the loop starts; default the plan's t0.")
+    plant: Plant = Plant()
+    controller: Controller = Controller()
+    max_steps: int = Field(1000, ge=1, le=MAX_STEPS, description="Hard cap on the number of periods.")
+
+
+def validate_closed_loop(data: Mapping[str, Any], spec: Spec) -> ClosedLoop:
+    """The closed loop described by ``data``, checked against ``spec``; raises
+    :class:`~problems.validate.SpecError` listing every problem at its path."""
+    if not isinstance(data, Mapping):
+        raise SpecError([SpecIssue(ROOT, f"expected a mapping, got {type(data).__name__}")])
+    try:
+        loop = ClosedLoop.model_validate(data)
+    except ValidationError as err:
+        raise SpecError(_structural(err)) from None
+    issues = _Checker(spec, loop).run()
+    if issues:
+        raise SpecError(issues)
+    return loop
+
+
+def _structural(err: ValidationError) -> list[SpecIssue]:
+    out = []
+    for e in err.errors(include_url=False):
+        loc = [p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-"))]
+        if loc and loc[-1] == "[key]":
+            loc = loc[:-1]
+        path = ".".join(filter(None, (ROOT, format_path(loc))))
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown field"
+        elif e["type"] == "finite_number":
+            msg = "must be a finite number (not NaN or infinity)"
+        elif e["type"].endswith("_type") or e["type"].endswith("_parsing"):
+            msg = f"{msg}, got {type(e.get('input')).__name__}"
+        out.append(SpecIssue(path, msg))
+    return out
+
+
+class _Checker:
+    """The semantic checks: names resolve against the spec, expressions parse in scope."""
+
+    def __init__(self, spec: Spec, loop: ClosedLoop):
+        self.spec, self.loop = spec, loop
+        self.issues: list[SpecIssue] = []
+        self.states = {s for p in spec.phases for s in p.states}
+        self.controls = {c for p in spec.phases for c in p.controls}
+
+    def add(self, path: str, message: str) -> None:
+        self.issues.append(SpecIssue(f"{ROOT}.{path}", message))
+
+    def run(self) -> list[SpecIssue]:
+        loop = self.loop
+        plant = loop.plant
+        self.plant_parameters(plant.parameters)
+        for name in plant.perturbation:
+            self.name(f"plant.perturbation.{name}", name, self.states, "state")
+        for name in plant.noise.std:
+            self.name(f"plant.noise.std.{name}", name, self.states, "state")
+        for name, text in plant.disturbance.items():
+            path = f"plant.disturbance.{name}"
+            if self.name(path, name, self.states, "state"):
+                for i, ph in enumerate(self.spec.phases):
+                    if name in ph.states:
+                        self.expression(path, text, i)
+        if loop.duration is not None and math.ceil(loop.duration / loop.period - 1e-9) > loop.max_steps:
+            self.add("duration", f"{loop.duration:g} s at a period of {loop.period:g} s takes more than "
+                                 f"max_steps = {loop.max_steps} periods")
+        self.controller(loop.controller)
+        return self.issues
+
+    def name(self, path: str, name: str, pool: set[str], what: str) -> bool:
+        if name in pool:
+            return True
+        self.add(path, f"unknown {what} '{name}'{ex.suggest(name, sorted(pool))}")
+        return False
+
+    def expression(self, path: str, text: str, index: int) -> None:
+        """``text`` parses and uses only names a phase equation of phase ``index`` may use."""
+        try:
+            tree = ex.parse(text)
+        except ex.ExpressionError as err:
+            self.add(path, err.describe())
+            return
+        ph = self.spec.phases[index]
+        kinds = global_kinds(self.spec) | {"t": "time", "t0": "time", "tf": "time"}
+        kinds |= {n: "state" for n in ph.states} | {n: "control" for n in ph.controls}
+        kinds |= {n: "expression" for n in self.spec.sources(index, "expressions")}
+        where = f" (in phase '{ph.name}')" if len(self.spec.phases) > 1 else ""
+        for err in Scope(kinds, rule=RULE_PHASE, elsewhere=describe_names(self.spec)).check(tree):
+            self.add(path, err.describe() + where)
+
+    def plant_parameters(self, values: Mapping[str, float]) -> None:
+        try:
+            constant_environment(self.spec, values)
+        except SpecError as err:
+            for issue in err.issues:
+                self.add(f"plant.{issue.path}", issue.message)
+
+    def controller(self, c: Controller) -> None:
+        if c.kind == "ocp":
+            if c.horizon.kind == "receding" and c.horizon.length is None:
+                self.add("controller.horizon.length", "a receding horizon needs its length in seconds")
+            if c.linear_mpc is not None:
+                self.add("controller.linear_mpc", "only used when controller.kind is 'linear-mpc'")
+        else:
+            if c.linear_mpc is None:
+                self.add("controller.linear_mpc", "required when controller.kind is 'linear-mpc'")
+            else:
+                self.linear_mpc(c.linear_mpc)
+        self.options(c.options)
+
+    def linear_mpc(self, m: LinearMPC) -> None:
+        if len(self.spec.phases) != 1:
+            self.add("controller.kind", "a linear MPC needs a single-phase spec "
+                                        f"(this one has {len(self.spec.phases)} phases)")
+            return
+        ph = self.spec.phases[0]
+        states, controls = set(ph.states), set(ph.controls)
+        if not controls:
+            self.add("controller.kind", "a linear MPC needs a phase with controls")
+        if any(ctl.discrete for ctl in ph.controls.values()):
+            self.add("controller.kind", "a linear MPC cannot drive discrete controls")
+        for name in m.trim:
+            self.name(f"controller.linear_mpc.trim.{name}", name, states | controls, "state or control")
+        for group, pool, what in (("Q", states, "state"), ("terminal", states, "state"),
+                                  ("R", controls, "control"), ("rate_limit", controls, "control")):
+            for name in getattr(m, group):
+                self.name(f"controller.linear_mpc.{group}.{name}", name, pool, what)
+        for k, out in enumerate(m.soft_outputs):
+            path = f"controller.linear_mpc.soft_outputs[{k}]"
+            self.expression(f"{path}.expression", out.expression, 0)
+            if out.lower is None and out.upper is None:
+                self.add(path, "give lower, upper or both")
+            elif out.lower is not None and out.upper is not None and out.lower > out.upper:
+                self.add(f"{path}.upper", f"upper ({out.upper:g}) is below lower ({out.lower:g})")
+
+    def options(self, options: Mapping[str, Any]) -> None:
+        try:
+            Options.model_validate(apply_dotted(self.spec.options.model_dump(), _dotted(options)))
+        except ValidationError as err:
+            for e in err.errors(include_url=False):
+                self.add(f"controller.options.{format_path(e['loc'])}",
+                         "unknown option" if e["type"] == "extra_forbidden" else e["msg"])
+
+
+def _dotted(options: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested and dotted option keys alike as dotted keys ({"mesh": {"tolerance": 1}} -> mesh.tolerance)."""
+    out: dict[str, Any] = {}
+    for key, value in options.items():
+        if isinstance(value, Mapping):
+            out.update(_dotted(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
