@@ -1,4 +1,4 @@
-"""The ``costate`` commands that talk to a service: serve, submit, status, fetch, cancel.
+"""The ``costate`` commands that talk to a service: serve, submit, watch, status, fetch, cancel.
 
 ``--server`` defaults to ``$COSTATE_SERVER`` or http://127.0.0.1:8000, ``--api-key``
 to ``$COSTATE_API_KEY``.  Exit codes as in :mod:`service.cli`: 0 done, 1 the job
@@ -95,9 +95,11 @@ def _server_class():
 
 
 # --------------------------------------------------------------------- submit
-def read_request(args: argparse.Namespace, extra: Callable[[], Any] | None = None) -> tuple[Any, ...] | None:
+def read_request(args: argparse.Namespace, extra: Callable[[], Any] | None = None,
+                 cases: bool = False) -> tuple[Any, ...] | None:
     """(problem or spec document, parameters, options[, extra()]) from the command line, or None
-    after printing what is wrong (the caller exits 2)."""
+    after printing what is wrong (the caller exits 2).  With ``cases``, a closed-loop case's name
+    is a target too (returned as the name)."""
     from problems import SpecError, library, load_document
 
     from .cli import parse_assignments
@@ -106,12 +108,13 @@ def read_request(args: argparse.Namespace, extra: Callable[[], Any] | None = Non
         more = (extra(),) if extra is not None else ()
         parameters = parse_assignments(args.set, "--set")
         options = parse_assignments(args.option, "--option")
-        if args.problem in library.names():
+        if args.problem in library.names() or (cases and args.problem in library.closed_loop_cases()):
             target: Any = args.problem
         else:
             path = Path(args.problem)
             if not path.is_file():
-                raise FileNotFoundError(f"'{args.problem}' is neither a library problem nor a file")
+                what = "a library problem, a closed-loop case" if cases else "a library problem"
+                raise FileNotFoundError(f"'{args.problem}' is neither {what} nor a file")
             target = load_document(path.read_bytes(), path.name)
     except SpecError as err:
         for issue in err.issues:
@@ -134,18 +137,34 @@ def _open_viewer(server: str, path: str) -> None:
     print(f"viewer: {url}" + ("" if opened else " (no browser found: open it yourself)"), file=sys.stderr)
 
 
+def read_closed_loop(path: str | None) -> dict[str, Any] | None:
+    """The ``closed_loop`` object of ``--closed-loop FILE`` (JSON or YAML)."""
+    from problems import load_document
+
+    if path is None:
+        return None
+    file = Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(f"--closed-loop: no file '{path}'")
+    return load_document(file.read_bytes(), file.name)
+
+
 def cmd_submit(args: argparse.Namespace) -> int:
+    from problems import library
+
     from .client import ApiError
 
-    request = read_request(args)
+    request = read_request(args, extra=lambda: read_closed_loop(args.closed_loop), cases=True)
     if request is None:
         return EXIT_INVALID
-    target, parameters, options = request
+    target, parameters, options, closed_loop = request
+    is_case = isinstance(target, str) and target not in library.names()
 
     with _client(args) as client:
         try:
-            job = client.submit(target, parameters=parameters, options=options, priority=args.priority,
-                                idempotency_key=args.idempotency_key)
+            job = client.submit(None if is_case else target, case=target if is_case else None,
+                                closed_loop=closed_loop, parameters=parameters, options=options,
+                                priority=args.priority, idempotency_key=args.idempotency_key)
         except ApiError as err:
             return _fail(err)
         except Exception as err:  # connection refused and the like
@@ -155,20 +174,30 @@ def cmd_submit(args: argparse.Namespace) -> int:
             _open_viewer(args.server, job.links.viewer)
         if not args.wait:
             return EXIT_OK
-        from .progress_bar import ProgressBar
+        return _follow(client, job.id, args.quiet)
 
-        bar = ProgressBar(enabled=not args.quiet)
-        try:
-            final = client.wait(job.id, on_event=lambda ev: bar.update({"kind": ev.kind, **ev.data}))
-        except KeyboardInterrupt:
-            bar.close()
-            print(f"still running: costate cancel {job.id}", file=sys.stderr)
-            return EXIT_UNSOLVED
-        except Exception as err:
-            bar.close()
-            return _fail(err)
+
+def _follow(client: Any, job_id: str, quiet: bool) -> int:
+    """The job's progress bar until it ends, then its outcome (the exit status)."""
+    from .progress_bar import ProgressBar
+
+    bar = ProgressBar(enabled=not quiet)
+    try:
+        final = client.wait(job_id, on_event=lambda ev: bar.update({"kind": ev.kind, **ev.data}))
+    except KeyboardInterrupt:
         bar.close()
-        return _report(final)
+        print(f"still running: costate cancel {job_id}", file=sys.stderr)
+        return EXIT_UNSOLVED
+    except Exception as err:
+        bar.close()
+        return _fail(err)
+    bar.close()
+    return _report(final)
+
+
+def cmd_watch(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        return _follow(client, args.id, args.quiet)
 
 
 def _report(job: Any) -> int:
@@ -243,7 +272,9 @@ def register(sub: Any) -> None:
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("submit", help="submit a job to a service")
-    p.add_argument("problem", metavar="NAME_OR_FILE", help="library name or spec file")
+    p.add_argument("problem", metavar="NAME_OR_FILE", help="library name, closed-loop case or spec file")
+    p.add_argument("--closed-loop", metavar="FILE", help="run as a closed loop: the closed_loop object (JSON or "
+                                                         "YAML; on a case, merged onto the case's)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="problem parameter")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="solver option, dotted (mesh.tolerance=1e-7)")
@@ -254,6 +285,12 @@ def register(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_remote(p)
     p.set_defaults(func=cmd_submit)
+
+    p = sub.add_parser("watch", help="follow a job's progress until it ends")
+    p.add_argument("id")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_remote(p)
+    p.set_defaults(func=cmd_watch)
 
     p = sub.add_parser("status", help="a job's state and progress (JSON)")
     p.add_argument("id")

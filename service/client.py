@@ -20,7 +20,7 @@ from typing import Any, Callable, Iterator, Literal, Mapping, Sequence
 
 import httpx
 
-from .api.schemas import Job, JobPage, ProblemDetail, ProblemSummary
+from .api.schemas import ClosedLoopCase, Job, JobPage, ProblemDetail, ProblemSummary
 
 TERMINAL = ("succeeded", "failed", "cancelled")
 
@@ -96,12 +96,22 @@ class Client:
     def problem(self, name: str) -> ProblemDetail:
         return ProblemDetail.model_validate(self._get(f"/problems/{name}").json())
 
+    def closed_loop_cases(self) -> list[ClosedLoopCase]:
+        return [ClosedLoopCase.model_validate(c) for c in self._get("/closed-loop-cases").json()]
+
     # ---------------------------------------------------------------- jobs
-    def submit(self, problem: str | Mapping[str, Any], *, parameters: Mapping[str, float] | None = None,
+    def submit(self, problem: str | Mapping[str, Any] | None = None, *, case: str | None = None,
+               closed_loop: Mapping[str, Any] | None = None, parameters: Mapping[str, float] | None = None,
                options: Mapping[str, Any] | None = None, priority: int = 0,
                idempotency_key: str | None = None) -> Job:
-        """``problem`` is a library name or a spec (a dict)."""
-        body: dict[str, Any] = {"problem": problem} if isinstance(problem, str) else {"spec": dict(problem)}
+        """``problem`` is a library name or a spec (a dict); or ``case``, a closed-loop case's name.
+        ``closed_loop`` makes it a closed-loop job (on a case: merged onto the case's loop)."""
+        if (problem is None) == (case is None):
+            raise ValueError("give a problem (a library name or a spec) or a closed-loop case")
+        body: dict[str, Any] = ({"case": case} if case is not None else {"problem": problem}
+                                if isinstance(problem, str) else {"spec": dict(problem)})
+        if closed_loop is not None:
+            body["closed_loop"] = dict(closed_loop)
         if parameters:
             body["parameters"] = dict(parameters)
         if options:

@@ -19,6 +19,9 @@ from pydantic import ValidationError
 from .errors import InvalidRequest, InvalidSpec, NotFound, TooLarge
 
 MAX_SAMPLES = 100_000
+# A closed-loop job keeps its validated loop under this key of its stored options: the options
+# travel with the job to its solve process, which takes the loop out before the solver sees them.
+CLOSED_LOOP = "closed_loop"
 
 
 # ------------------------------------------------------------------ requests
@@ -56,9 +59,11 @@ def prepare(body: Mapping[str, Any], *, max_spec_bytes: int, max_wall_time: floa
     oversize spec and :class:`InvalidSpec` with every problem and its JSON path."""
     from problems import SpecError, library, validate
     from problems.expressions import ExpressionError
+    from problems.closed_loop import validate_closed_loop
     from problems.options import Options, apply_dotted
     from problems.validate import constant_environment, format_path
 
+    body = expand_case(body)
     name, given_spec = body.get("problem"), body.get("spec")
     spec_errors: list[dict[str, str]] = []
     if name is not None:
@@ -90,6 +95,14 @@ def prepare(body: Mapping[str, Any], *, max_spec_bytes: int, max_wall_time: floa
             errors += [_issue("", i) for i in err.issues]
         except (ExpressionError, ArithmeticError, ValueError) as err:
             errors.append({"path": "parameters", "message": str(err)})
+    loop: dict[str, Any] | None = None
+    if spec is not None and body.get("closed_loop") is not None:
+        try:
+            loop = validate_closed_loop(body["closed_loop"], spec).model_dump(mode="json")
+        except SpecError as err:
+            errors += [_issue("", i) for i in err.issues]
+        except (ExpressionError, ArithmeticError, ValueError) as err:
+            errors.append({"path": "closed_loop", "message": str(err)})
 
     options: dict[str, Any] = {}
     try:
@@ -112,8 +125,40 @@ def prepare(body: Mapping[str, Any], *, max_spec_bytes: int, max_wall_time: floa
                                   f"({max_wall_time:g} s)"})
     if errors or spec is None:
         raise InvalidSpec(_count(errors), errors=errors)
+    if loop is not None:
+        options[CLOSED_LOOP] = loop
     return Prepared(problem=spec.name, source=source, spec=spec_doc, parameters=parameters, options=options,
                     request_hash=request_hash(body))
+
+
+def expand_case(body: Mapping[str, Any]) -> Mapping[str, Any]:
+    """A ``{"case": name, ...}`` request as the problem request it stands for: the case's problem,
+    parameters, options and closed_loop, with the request's own on top (``closed_loop`` merged key
+    by key, so ``{"closed_loop": {"duration": 2}}`` shortens a case and keeps the rest)."""
+    from problems import library
+
+    if body.get("case") is None:
+        return body
+    name = body["case"]
+    try:
+        case = library.closed_loop_case(name)
+    except KeyError:
+        raise NotFound(f"unknown closed-loop case '{name}'; GET /closed-loop-cases lists them",
+                       errors=[{"path": "case", "message": f"unknown closed-loop case '{name}'"}]) from None
+    out = {k: v for k, v in body.items() if k != "case"}
+    out["problem"] = case["problem"]
+    out["parameters"] = {**(case.get("parameters") or {}), **(body.get("parameters") or {})}
+    out["options"] = {**flatten_options(case.get("options") or {}), **flatten_options(body.get("options") or {})}
+    out["closed_loop"] = _merge(case.get("closed_loop") or {}, body.get("closed_loop") or {})
+    return out
+
+
+def _merge(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in top.items():
+        old = out.get(key)
+        out[key] = _merge(old, value) if isinstance(old, Mapping) and isinstance(value, Mapping) else value
+    return out
 
 
 def _issue(prefix: str, issue: Any) -> dict[str, str]:
@@ -145,9 +190,12 @@ def links(job_id: str) -> dict[str, str]:
 
 def resource(job: Mapping[str, Any]) -> dict[str, Any]:
     """The job as the API shows it."""
+    options = dict(job["options"] or {})
+    loop = options.pop(CLOSED_LOOP, None)
     return {
-        "id": job["id"], "problem": job["problem"], "source": job["source"], "status": job["status"],
-        "priority": job["priority"], "parameters": job["parameters"], "options": job["options"],
+        "id": job["id"], "problem": job["problem"], "kind": "solve" if loop is None else "closed-loop",
+        "source": job["source"], "status": job["status"], "priority": job["priority"],
+        "parameters": job["parameters"], "options": options, "closed_loop": loop,
         "created_at": iso(job["created_at"]), "updated_at": iso(job["updated_at"]),
         "started_at": iso(job["started_at"]), "finished_at": iso(job["finished_at"]),
         "attempts": job["attempts"], "cancel_requested": job["cancel_requested"],
@@ -171,6 +219,14 @@ def problem_summary(name: str, *, with_spec: bool = False) -> dict[str, Any]:
     if with_spec:
         out["spec"] = spec.model_dump(mode="json", by_alias=True, exclude_none=True)
     return out
+
+
+def case_summary(name: str) -> dict[str, Any]:
+    from problems import library
+
+    case = library.closed_loop_case(name)
+    return {"name": name, **{k: case.get(k) for k in ("title", "description", "problem") if case.get(k)},
+            **{k: case.get(k) or {} for k in ("parameters", "options", "closed_loop")}}
 
 
 # ------------------------------------------------------------------ solutions

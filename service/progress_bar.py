@@ -12,7 +12,11 @@ class ProgressBar:
 
     A bar of mesh iterations (the only thing whose total is known) with the
     current NLP state beside it; redrawn at most every 0.1 s on a terminal,
-    printed once per mesh iteration otherwise (logs stay readable).
+    printed once per mesh iteration otherwise (logs stay readable).  A closed
+    loop's steps (events with ``step`` and ``steps``: a solver's ``step`` event,
+    or the service's ``stage`` event that carries it) turn it into a bar of steps:
+    ``step 12/20 t=22 | optimal | solve 0.041 s | J 3.2e+01``, printed at most
+    once a second (and the last step) when not on a terminal.
     """
 
     def __init__(self, enabled: bool = True, stream: TextIO | None = None, width: int = 20):
@@ -29,16 +33,21 @@ class ProgressBar:
         self.state.update({k: v for k, v in event.items() if v is not None})
         kind = event.get("kind")
         now = time.monotonic()
+        step = event.get("steps") is not None
         if self.tty and (kind != "nlp" or now - self.last_draw > 0.1):
             self.stream.write("\r" + self.line() + "\x1b[K")
             self.stream.flush()
             self.last_draw = now
-        elif not self.tty and kind in ("mesh", "stage"):
+        elif not self.tty and (kind in ("mesh", "stage") and not step or step and (
+                now - self.last_draw >= 1.0 or event.get("step") == event.get("steps"))):
             self.stream.write(self.line() + "\n")
             self.stream.flush()
+            self.last_draw = now
 
     def line(self) -> str:
         s = self.state
+        if s.get("steps"):
+            return self.step_line()
         done, total = int(s.get("mesh_iteration", 0)), int(s.get("mesh_max_iterations", 0) or 0)
         filled = int(self.width * min(1.0, done / total)) if total else 0
         parts = [f"[{'#' * filled}{'.' * (self.width - filled)}] mesh {done}/{total or '?'}"]
@@ -52,6 +61,24 @@ class ProgressBar:
             parts.append(f"inf {s['infeasibility']:.1e}")
         if "max_error" in s:
             parts.append(f"err {s['max_error']:.1e}")
+        return " | ".join(parts)
+
+    def step_line(self) -> str:
+        s = self.state
+        done, total = int(s.get("step", 0)), int(s["steps"])
+        filled = int(self.width * min(1.0, done / total))
+        head = f"[{'#' * filled}{'.' * (self.width - filled)}] step {done}/{total}"
+        if s.get("t") is not None:
+            head += f" t={s['t']:.6g}"
+        parts = [head]
+        if s.get("status"):
+            parts.append(str(s["status"]))
+        if s.get("solve_seconds") is not None:
+            parts.append(f"solve {s['solve_seconds']:.3g} s")
+        if s.get("objective") is not None:
+            parts.append(f"J {s['objective']:.6g}")
+        if s.get("max_violation"):
+            parts.append(f"viol {s['max_violation']:.1e}")
         return " | ".join(parts)
 
     def close(self) -> None:

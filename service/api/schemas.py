@@ -36,15 +36,22 @@ class Problem(BaseModel):
 
 
 class JobRequest(BaseModel):
-    """A library problem by name, or a whole spec; options and parameters on top."""
+    """A library problem by name, a whole spec, or a closed-loop case; options and parameters on top."""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"problem": "bunt", "parameters": {"W": 0.75}, "options": {"mesh.tolerance": 1e-7}, "priority": 0},
         {"problem": "brachistochrone"},
+        {"case": "flight-level-gust", "closed_loop": {"duration": 5}},
     ]})
 
     problem: str | None = Field(None, pattern=PROBLEM_NAME, description="A name from GET /problems.")
     spec: dict[str, Any] | None = Field(None, description="A full problem spec (see docs/SPEC.md).")
+    case: str | None = Field(None, pattern=PROBLEM_NAME, description=(
+        "A closed-loop case from GET /closed-loop-cases: its problem, parameters, options and closed_loop, "
+        "with this request's on top (closed_loop merged key by key)."))
+    closed_loop: dict[str, Any] | None = Field(None, description=(
+        "Run the problem as a closed loop (plant, controller, sampling period; see docs/SPEC.md, "
+        "'Closed-loop jobs') instead of one open-loop solve."))
     parameters: dict[str, StrictFloat] = Field({}, description="Values for the problem's parameters.")
     options: dict[str, Any] = Field({}, description="Solver options, nested or as dotted keys "
                                                     "({'mesh': {'tolerance': 1e-7}} or {'mesh.tolerance': 1e-7}).")
@@ -52,8 +59,8 @@ class JobRequest(BaseModel):
 
     @model_validator(mode="after")
     def _one_source(self) -> "JobRequest":
-        if (self.problem is None) == (self.spec is None):
-            raise ValueError("give exactly one of 'problem' (a library name) or 'spec'")
+        if sum(x is not None for x in (self.problem, self.spec, self.case)) != 1:
+            raise ValueError("give exactly one of 'problem' (a library name), 'spec' or 'case' (a closed-loop case)")
         return self
 
 
@@ -123,6 +130,9 @@ class Job(BaseModel):
 
     id: str
     problem: str
+    kind: Literal["solve", "closed-loop"] = Field(
+        "solve", description="'closed-loop': the problem flown as a closed loop (its solution document has "
+                             "the field 'closed_loop'); 'solve': one open-loop solve.")
     source: Literal["library", "spec", "sweep"] = Field(
         description="'sweep': the unit of work that solves a sweep's members in one process.")
     status: JobStatus
@@ -130,6 +140,8 @@ class Job(BaseModel):
     parameters: dict[str, Any]
     options: dict[str, Any] = Field(description="The options the solver runs with: the spec's, with the "
                                                 "request's on top.")
+    closed_loop: dict[str, Any] | None = Field(None, description="A closed-loop job's loop, validated, with "
+                                                                 "its defaults filled in.")
     created_at: datetime
     updated_at: datetime
     started_at: datetime | None
@@ -189,6 +201,18 @@ class ProblemSummary(BaseModel):
 
 class ProblemDetail(ProblemSummary):
     spec: dict[str, Any] = Field(description="The problem's full spec, as JSON.")
+
+
+class ClosedLoopCase(BaseModel):
+    """A closed-loop case of the library: POST /jobs with {"case": name} runs it."""
+
+    name: str
+    title: str = ""
+    description: str = ""
+    problem: str = Field(description="The library problem it flies.")
+    parameters: dict[str, Any] = {}
+    options: dict[str, Any] = {}
+    closed_loop: dict[str, Any]
 
 
 class Health(BaseModel):

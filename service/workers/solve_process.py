@@ -7,7 +7,9 @@ before its job; the worker then writes the job as one JSON line on stdin:
 ``{"spec": {...}, "parameters": {...}, "options": {...}}``.  Messages go back as JSON lines on the progress file descriptor:
 
 * ``{"kind": "ready"}`` once the imports are done;
-* the solver's progress events (``stage``, ``nlp``, ``mesh``) as they come;
+* the solver's progress events (``stage``, ``nlp``, ``mesh``) as they come; a closed-loop
+  job's ``step`` events go as ``stage`` events named ``step k/N`` that carry the step's fields
+  (the worker relays stage events to the job's progress and its event stream);
 * finally ``{"kind": "result", "solution": {...}}`` or ``{"kind": "error", ...}``.
 
 stdout and stderr (IPOPT's output among them) go to the job's log file.  The
@@ -142,16 +144,33 @@ def run(job: dict[str, Any], channel: Channel):
     from problems import validate
 
     spec = validate(job["spec"])
-    from solvers import solve
+    options = dict(job.get("options") or {})
+    loop = options.pop("closed_loop", None)  # service.jobs.CLOSED_LOOP: a closed-loop job
 
     def progress(event: dict[str, Any]) -> None:
         try:
-            channel.send(dict(event))
+            channel.send(as_message(event))
         except BrokenPipeError:
             os._exit(70)  # the worker is gone: nobody wants this result
 
-    return solve(spec, parameters=job.get("parameters") or None, options=job.get("options") or None,
-                 progress=progress)
+    parameters = job.get("parameters") or None
+    if loop is not None:
+        from problems.closed_loop import validate_closed_loop
+        from solvers import run_closed_loop
+
+        return run_closed_loop(spec, validate_closed_loop(loop, spec), parameters=parameters,
+                               options=options or None, progress=progress)
+    from solvers import solve
+
+    return solve(spec, parameters=parameters, options=options or None, progress=progress)
+
+
+def as_message(event: dict[str, Any]) -> dict[str, Any]:
+    """A solver event as the worker relays it: a closed loop's ``step`` as a ``stage`` named
+    ``step k/N`` (so the job's progress says where the loop is), its fields kept."""
+    if event.get("kind") == "step":
+        return {**event, "kind": "stage", "stage": f"step {event.get('step')}/{event.get('steps')}"}
+    return dict(event)
 
 
 def _exit(code: int) -> None:
