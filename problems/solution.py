@@ -77,6 +77,19 @@ class ProblemInfo(_Doc):
     options: dict[str, Any] = {}
 
 
+class NLPState(_Doc):
+    """The solver's own point on the final mesh, so that another solve of the same structure can
+    start from it exactly (IPOPT's primal-dual warm start) instead of re-deriving it: the scaled
+    decision vector and multipliers of the NLP, with the scale factors they are relative to."""
+
+    structure: str = Field(description="Key of the spec's structure and relaxation this NLP belongs to.")
+    degrees: list[list[int]] = Field(description="Collocation points per interval, per phase.")
+    scales: dict[str, Any] = Field(description="Scale factors (x, u, t, g, s, e, J) of the values below.")
+    w: list[float] = Field(description="Scaled decision vector.")
+    lam_w: list[float] = Field(description="Multipliers of the variable bounds.")
+    lam_g: list[float] = Field(description="Multipliers of the constraints.")
+
+
 class Solution(_Doc):
     status: Status
     message: str = ""
@@ -89,6 +102,7 @@ class Solution(_Doc):
     timing: dict[str, float] = {}
     problem: ProblemInfo | None = None
     diagnostics: list[dict[str, Any]] = []
+    nlp: NLPState | None = Field(None, description="The NLP point of the final mesh, for warm starts.")
 
     @property
     def solved(self) -> bool:

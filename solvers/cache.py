@@ -26,7 +26,7 @@ MAX_MODELS = 16
 MAX_TRANSCRIPTIONS = 48
 
 _models: OrderedDict[tuple[str, str], Model] = OrderedDict()
-_transcriptions: OrderedDict[tuple[int, tuple, str], Transcription] = OrderedDict()
+_transcriptions: OrderedDict[tuple[int, tuple], Transcription] = OrderedDict()
 
 
 def spec_hash(spec: Spec) -> str:
@@ -61,17 +61,17 @@ def model(spec: Spec, relaxation: Relaxation) -> Model:
     return m
 
 
-def transcription(m: Model, degrees: list[list[int]], ipopt: dict[str, Any]) -> Transcription:
-    key = (id(m), tuple(tuple(d) for d in degrees), json.dumps(ipopt, sort_keys=True))
+def transcription(m: Model, degrees: list[list[int]]) -> Transcription:
+    """The NLP of ``m`` on meshes of these per-phase degrees (IPOPT instances per option set inside)."""
+    key = (id(m), tuple(tuple(d) for d in degrees))
     tr = _transcriptions.get(key)
     if tr is None:
-        tr = Transcription(m, degrees, ipopt)
+        tr = Transcription(m, degrees)
         _transcriptions[key] = tr
         while len(_transcriptions) > MAX_TRANSCRIPTIONS:
             _transcriptions.popitem(last=False)
     else:
         _transcriptions.move_to_end(key)
-        tr.reused = True
     return tr
 
 

@@ -15,8 +15,8 @@ from typing import Any, Callable
 import numpy as np
 
 from problems.options import Options
-from problems.solution import (MeshIteration, PhaseMesh as DocMesh, PhaseSolution, ProblemInfo, Solution,
-                               Verification)
+from problems.solution import (MeshIteration, NLPState, PhaseMesh as DocMesh, PhaseSolution, ProblemInfo,
+                               Solution, Verification)
 from problems import radau
 from problems.spec import Spec
 
@@ -34,9 +34,16 @@ COLD = {"mu_strategy": "adaptive"}
 #: (Measured on F-8, the bunt and Lotka-Volterra: IPOPT's warm_start_init_point
 #: without good multipliers stalled F-8's second mesh for 3000 iterations.)
 WARM = {"mu_init": 1e-6, "bound_push": 1e-9, "bound_frac": 1e-9, "mu_strategy": "monotone"}
+#: A start from an earlier solve's own NLP point (its primal AND dual values, same scaling):
+#: IPOPT's warm_start_init_point, the multipliers kept off their bounds as little as possible.
+DUAL = {**WARM, "warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
+        "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
+        "warm_start_mult_bound_push": 1e-9}
+STARTS = {"cold": COLD, "warm": WARM, "dual": DUAL}
 
 
-def ipopt_options(opts: Options, warm: bool) -> dict[str, Any]:
+def ipopt_options(opts: Options, start: str) -> dict[str, Any]:
+    """IPOPT's options for a ``start`` of "cold", "warm" (primal guess near the optimum) or "dual"."""
     o: dict[str, Any] = {
         "tol": opts.nlp.tolerance,
         "acceptable_tol": opts.nlp.acceptable_tolerance,
@@ -46,7 +53,7 @@ def ipopt_options(opts: Options, warm: bool) -> dict[str, Any]:
         "sb": "yes",
         "hessian_approximation": "exact" if opts.nlp.hessian == "exact" else "limited-memory",
     }
-    o.update(WARM if warm else COLD)
+    o.update(STARTS[start])
     return o
 
 
@@ -62,12 +69,17 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
     meshes = [initial_mesh(
         (ph.mesh.intervals if ph.mesh and ph.mesh.intervals else opts.mesh.initial_intervals),
         (ph.mesh.points if ph.mesh and ph.mesh.points else opts.mesh.initial_points)) for ph in spec.phases]
+    structure = f"{cache.structure_key(spec)}:{relaxation}"
+    restart = warm_start.nlp if warm_start is not None and warm_start.nlp is not None \
+        and warm_start.nlp.structure == structure else None
     if warm_start is not None:
         meshes = _meshes_of(warm_start, meshes)
         guess = guesses.from_solution(warm_start, spec, model, bounds, meshes)
     else:
         guess = guesses.from_spec(spec, model, bounds, meshes)
-    scales = _scales(spec, model, bounds, guess, P)
+    # A restart keeps the scaling its NLP point is expressed in.
+    scales = _scales_of(restart) if restart is not None else _scales(spec, model, bounds, guess, P)
+    kept: tuple[Transcription, NLPResult, list[PhaseMesh]] | None = None
     deadline = deadline or (time.perf_counter() + opts.limits.wall_time)
     memos = [RefineState() for _ in spec.phases]
     history: list[MeshIteration] = []
@@ -82,18 +94,31 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             stop = "wall-time limit"
             limited = True
             break
-        warm = it > 0 or warm_start is not None
-        tr = cache.transcription(model, [m.points for m in meshes], ipopt_options(opts, warm))
-        built = 0.0 if tr.reused else tr.build_seconds
-        timing["build"] += built
+        tr = cache.transcription(model, [m.points for m in meshes])
         w0, lbw, ubw, lbg, ubg = _pack(tr, model, bounds, guess, scales)
         p = tr.parameters(P, meshes, scales)
         sign = -1.0 if spec.objective.sense == "maximize" else 1.0
+        duals = None
+        if it == 0 and restart is not None and _fits(restart, tr, meshes):
+            w0 = np.clip(np.asarray(restart.w), lbw, ubw)
+            duals = (np.asarray(restart.lam_w), np.asarray(restart.lam_g))
+        elif it > 0 and kept is not None and REFINE_DUALS:
+            duals = transfer_duals(*kept, tr, meshes)
 
         def nlp_report(e: dict[str, Any], it: int = it) -> None:
             report({**e, "mesh_iteration": it})
 
-        res = tr.solve(w0, lbw, ubw, lbg, ubg, p, scales.J, sign, deadline, report=nlp_report)
+        start = "dual" if duals is not None else "warm" if it > 0 or warm_start is not None else "cold"
+        built = tr.prepare(ipopt_options(opts, start))
+        res = tr.solve(w0, lbw, ubw, lbg, ubg, p, scales.J, sign, deadline, report=nlp_report, duals=duals)
+        if start == "dual" and res.status not in ("optimal", "acceptable"):
+            # The earlier point's multipliers misled IPOPT: the same mesh from its primal point alone.
+            built += tr.prepare(ipopt_options(opts, "warm"))
+            res0 = res
+            res = tr.solve(w0, lbw, ubw, lbg, ubg, p, scales.J, sign, deadline, report=nlp_report)
+            res.seconds += res0.seconds
+            res.iterations += res0.iterations
+        timing["build"] += built
         timing["nlp"] += res.seconds
         if not np.all(np.isfinite(res.w)):
             res.status = "failed"
@@ -128,6 +153,7 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
                 stop += f"; {first}"
             break
         best = sol
+        kept = (tr, res, meshes)
         limited = False
         if max_ratio <= 1.0:
             stop = "mesh tolerance met"
@@ -150,6 +176,8 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
         t_v = time.perf_counter()
         best.verification = verify.verify(spec, model, best, P, env, bounds, opts, best.verification)
         timing["verification"] = time.perf_counter() - t_v
+        if kept is not None:
+            best.nlp = _nlp_state(structure, *kept, scales)
     else:
         best.message = stop
     timing["total"] = time.perf_counter() - t_start
@@ -173,6 +201,77 @@ def _meshes_of(sol: Solution, default: list[PhaseMesh]) -> list[PhaseMesh]:
         except (IndexError, ZeroDivisionError):
             out.append(m)
     return out
+
+
+REFINE_DUALS = True
+
+
+def transfer_duals(old: Transcription, res: NLPResult, old_meshes: list[PhaseMesh], new: Transcription,
+                   meshes: list[PhaseMesh]) -> tuple[np.ndarray, np.ndarray]:
+    """The multipliers of a solved mesh carried to another mesh of the same phases (same scaling).
+
+    A node's multiplier is a quadrature weight times a function of time (the costate for the
+    defects; for bounds and path constraints also times the interval length), so it is the
+    function, interpolated in phase fraction, that carries over; the multipliers of the phase's
+    first and last state nodes, of its times and of links, events and static parameters are
+    point quantities and carry over as they are."""
+    lam_w = np.zeros(new.nw)
+    lam_g = np.zeros(new.ng)
+    for lo, ln, mo, mn in zip(old.layouts, new.layouts, old_meshes, meshes):
+        so, sn = mo.node_fractions()[:-1], mn.node_fractions()[:-1]
+        wo, wn = _node_weights(mo), _node_weights(mn)
+        ho, hn = wo * _node_halfwidths(mo), wn * _node_halfwidths(mn)
+
+        def carry(values: np.ndarray, wo: np.ndarray, wn: np.ndarray) -> np.ndarray:
+            return np.array([np.interp(sn, so, row / wo) for row in values]).reshape(-1, len(sn)) * wn
+
+        lam_g[ln.defect] = carry(res.lam_g[lo.defect], wo, wn)
+        if ln.ng:
+            lam_g[ln.path] = carry(res.lam_g[lo.path], ho, hn)
+        X = carry(res.lam_w[lo.x][:, :lo.N], ho, hn)
+        X[:, 0] = res.lam_w[lo.x][:, 0]
+        lam_w[ln.x[:, :ln.N]] = X
+        lam_w[ln.x[:, ln.N]] = res.lam_w[lo.x[:, lo.N]]
+        if ln.nu:
+            lam_w[ln.u] = carry(res.lam_w[lo.u], ho, hn)
+        for a, b in ((lo.t0, ln.t0), (lo.tf, ln.tf)):
+            lam_w[b] = res.lam_w[a]
+        lam_g[ln.duration] = res.lam_g[lo.duration]
+    lam_w[new.s_index] = res.lam_w[old.s_index]
+    lam_g[new.event_index] = res.lam_g[old.event_index]
+    for (_, a), (_, b) in zip(old.link_index, new.link_index):
+        lam_g[b] = res.lam_g[a]
+    return lam_w, lam_g
+
+
+def _node_weights(mesh: PhaseMesh) -> np.ndarray:
+    return np.concatenate([radau.lgr(n)[1] for n in mesh.points])
+
+
+def _node_halfwidths(mesh: PhaseMesh) -> np.ndarray:
+    return np.concatenate([np.full(n, (mesh.fractions[k + 1] - mesh.fractions[k]) / 2)
+                           for k, n in enumerate(mesh.points)])
+
+
+def _fits(state: NLPState, tr: Transcription, meshes: list[PhaseMesh]) -> bool:
+    return (state.degrees == [list(m.points) for m in meshes] and len(state.w) == tr.nw
+            and len(state.lam_w) == tr.nw and len(state.lam_g) == tr.ng)
+
+
+def _nlp_state(structure: str, tr: Transcription, res: NLPResult, meshes: list[PhaseMesh],
+               sc: Scales) -> NLPState:
+    return NLPState(structure=structure, degrees=[list(m.points) for m in meshes],
+                    scales={"x": [v.tolist() for v in sc.x], "u": [v.tolist() for v in sc.u],
+                            "t": [float(v) for v in sc.t], "g": [v.tolist() for v in sc.g],
+                            "s": sc.s.tolist(), "e": sc.e.tolist(), "J": float(sc.J)},
+                    w=res.w.tolist(), lam_w=res.lam_w.tolist(), lam_g=res.lam_g.tolist())
+
+
+def _scales_of(state: NLPState) -> Scales:
+    d = state.scales
+    return Scales([np.asarray(v, float) for v in d["x"]], [np.asarray(v, float) for v in d["u"]],
+                  [float(v) for v in d["t"]], [np.asarray(v, float) for v in d["g"]],
+                  np.asarray(d["s"], float), np.asarray(d["e"], float), float(d["J"]))
 
 
 # ---------------------------------------------------------------------- scaling

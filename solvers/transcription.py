@@ -8,7 +8,8 @@ function's derivatives are generated once per model, not once per mesh.  Everyth
 change between solves of the same structure is an NLP *parameter* or a bound:
 problem parameters, the mesh's interval fractions and all scale factors.  A
 built :class:`Transcription` therefore serves every solve whose structure
-(model, per-phase sequence of degrees, IPOPT options) is the same.
+(model, per-phase sequence of degrees) is the same; it holds one IPOPT instance
+per option set (cold start, primal warm start, primal-dual warm start).
 
 Decision vector, per phase: scaled states at the ``N+1`` state nodes (column
 major), scaled controls at the ``N`` collocation nodes, scaled ``t0``, ``tf``;
@@ -17,6 +18,7 @@ then the scaled static parameters.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -152,7 +154,7 @@ class _Progress(ca.Callback):
 class Transcription:
     """The NLP of a model on a mesh structure (per-phase degree sequences)."""
 
-    def __init__(self, model: Model, degrees: list[list[int]], ipopt: dict[str, Any]):
+    def __init__(self, model: Model, degrees: list[list[int]]):
         t_start = time.perf_counter()
         self.model = model
         self.degrees = degrees
@@ -278,15 +280,26 @@ class Transcription:
         g = ca.vertcat(*g_parts)
         self.nw, self.ng, self.np = w.numel(), g.numel(), p.numel()
         self.callback = _Progress(self.nw, self.ng, self.np)
-        opts = {
-            "ipopt": ipopt,
-            "print_time": False,
-            "iteration_callback": self.callback,
-            "error_on_fail": False,
-        }
-        self.solver = ca.nlpsol("nlp", "ipopt", {"x": w, "p": p, "f": J / Js, "g": g}, opts)
+        self._nlp = {"x": w, "p": p, "f": J / Js, "g": g}
+        #: one IPOPT instance per option set (cold, warm, warm with multipliers), built on demand
+        self._solvers: dict[str, Any] = {}
+        self.solver: Any = None  # the instance of the last solve (its stats)
         self.build_seconds = time.perf_counter() - t_start
-        self.reused = False
+        self._unbilled = self.build_seconds  # the graph's time, counted with the first instance
+
+    def prepare(self, ipopt: dict[str, Any]) -> float:
+        """Select the IPOPT instance for ``ipopt`` (building it when new); the seconds spent building."""
+        key = json.dumps(ipopt, sort_keys=True)
+        solver = self._solvers.get(key)
+        if solver is not None:
+            self.solver = solver
+            return 0.0
+        t0 = time.perf_counter()
+        opts = {"ipopt": ipopt, "print_time": False, "iteration_callback": self.callback,
+                "error_on_fail": False}
+        self.solver = self._solvers[key] = ca.nlpsol("nlp", "ipopt", self._nlp, opts)
+        seconds, self._unbilled = time.perf_counter() - t0 + self._unbilled, 0.0
+        return seconds
 
     # ------------------------------------------------------------------ packing
     def parameters(self, P: list[float], meshes: list[PhaseMesh], sc: Scales) -> np.ndarray:
@@ -298,11 +311,16 @@ class Transcription:
 
     def solve(self, w0: np.ndarray, lbw: np.ndarray, ubw: np.ndarray, lbg: np.ndarray, ubg: np.ndarray,
               p: np.ndarray, J_scale: float, sign: float, deadline: float,
-              report: Callable[[dict[str, Any]], None] | None = None) -> NLPResult:
+              report: Callable[[dict[str, Any]], None] | None = None,
+              duals: tuple[np.ndarray, np.ndarray] | None = None) -> NLPResult:
+        """Solve with the instance chosen by :meth:`prepare`; ``duals`` = (lam_w0, lam_g0) for an
+        instance with IPOPT's ``warm_start_init_point``."""
         cb = self.callback
         cb.report, cb.lbg, cb.ubg, cb.J_scale, cb.sign, cb.iteration = report, lbg, ubg, J_scale, sign, 0
         cb.deadline = deadline
         args: dict[str, Any] = {"x0": w0, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg, "p": p}
+        if duals is not None:
+            args["lam_x0"], args["lam_g0"] = duals
         t0 = time.perf_counter()
         try:
             out = self.solver(**args)
