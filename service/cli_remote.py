@@ -113,8 +113,8 @@ def read_request(args: argparse.Namespace, extra: Callable[[], Any] | None = Non
         else:
             path = Path(args.problem)
             if not path.is_file():
-                what = "a library problem, a closed-loop case" if cases else "a library problem"
-                raise FileNotFoundError(f"'{args.problem}' is neither {what} nor a file")
+                raise FileNotFoundError(f"'{args.problem}' is neither a library problem nor a file"
+                                        + (" (nor a closed-loop case)" if cases else ""))
             target = load_document(path.read_bytes(), path.name)
     except SpecError as err:
         for issue in err.issues:
