@@ -41,6 +41,11 @@ class Settings(BaseSettings):
                         "Only their sha256 hashes are kept in memory.")
     api_key_hashes: Annotated[list[str], NoDecode] = Field(
         [], description="Pre-hashed keys as 'TENANT=SHA256HEX', for settings files that must not hold keys.")
+    admin_keys: Annotated[list[str], NoDecode] = Field(
+        [], description="Keys of operators (Prometheus, say) as 'NAME=KEY' or 'KEY': the only ones that may read "
+                        "/metrics once any key is configured. Not tenants' keys: they reach no job.")
+    admin_key_hashes: Annotated[list[str], NoDecode] = Field(
+        [], description="Pre-hashed admin keys as 'NAME=SHA256HEX'.")
     log_level: str = "info"
 
     # --- storage
@@ -102,7 +107,7 @@ class Settings(BaseSettings):
                 raise ValueError(f"settings file {path}: use .toml, .yaml or .json")
         return tuple(sources)
 
-    @field_validator("api_keys", "api_key_hashes", mode="before")
+    @field_validator("api_keys", "api_key_hashes", "admin_keys", "admin_key_hashes", mode="before")
     @classmethod
     def _split(cls, v: Any) -> Any:
         """A JSON list, or comma-separated text (``alice=KEY1,bob=KEY2``)."""
@@ -124,6 +129,7 @@ class Settings(BaseSettings):
     @model_validator(mode="after")
     def _check_keys(self) -> "Settings":
         self.key_table()  # raises for malformed entries
+        self.admin_key_table()
         return self
 
     # ---------------------------------------------------------------- derived
@@ -138,27 +144,25 @@ class Settings(BaseSettings):
         return self.data_dir / "logs"
 
     def key_table(self) -> dict[str, str]:
-        """sha256 hex of each key -> its tenant."""
-        table: dict[str, str] = {}
-        for entry in self.api_keys:
-            tenant, sep, key = entry.partition("=")
-            if not sep:
-                tenant, key = "", entry
-            if len(key) < 8:
-                raise ValueError("an API key must have at least 8 characters")
-            digest = hash_key(key)
-            table[digest] = tenant or f"key-{digest[:8]}"
-        for entry in self.api_key_hashes:
-            tenant, sep, digest = entry.partition("=")
-            digest = digest.lower()
-            if not sep or not tenant or len(digest) != 64 or any(c not in "0123456789abcdef" for c in digest):
-                raise ValueError("api_key_hashes entries look like TENANT=<64 hex digits>")
-            table[digest] = tenant
+        """sha256 hex of each API key -> its tenant."""
+        return _table(self.api_keys, self.api_key_hashes, "api_key_hashes")
+
+    def admin_key_table(self) -> dict[str, str]:
+        """sha256 hex of each admin key -> its name."""
+        table = _table(self.admin_keys, self.admin_key_hashes, "admin_key_hashes")
+        shared = set(table) & set(self.key_table())
+        if shared:
+            raise ValueError("a key is both an API key and an admin key: give operators keys of their own")
         return table
 
     @property
     def auth_enabled(self) -> bool:
         return bool(self.api_keys or self.api_key_hashes)
+
+    @property
+    def metrics_open(self) -> bool:
+        """/metrics answers without a key only when the service has no keys at all."""
+        return not (self.auth_enabled or self.admin_keys or self.admin_key_hashes)
 
     def is_loopback(self) -> bool:
         if self.host in LOOPBACK_NAMES:
@@ -175,3 +179,23 @@ class Settings(BaseSettings):
                 f"refusing to bind {self.host}: that address is reachable from other machines and no API keys "
                 "are configured. Give --api-key TENANT=KEY (or COSTATE_API_KEYS), or --insecure to serve "
                 "without authentication.")
+
+
+def _table(keys: list[str], hashes: list[str], hashes_name: str) -> dict[str, str]:
+    """sha256 hex -> name, from 'NAME=KEY' (or 'KEY': named after its hash) and 'NAME=SHA256HEX' entries."""
+    table: dict[str, str] = {}
+    for entry in keys:
+        name, sep, key = entry.partition("=")
+        if not sep:
+            name, key = "", entry
+        if len(key) < 8:
+            raise ValueError("an API key must have at least 8 characters")
+        digest = hash_key(key)
+        table[digest] = name or f"key-{digest[:8]}"
+    for entry in hashes:
+        name, sep, digest = entry.partition("=")
+        digest = digest.lower()
+        if not sep or not name or len(digest) != 64 or any(c not in "0123456789abcdef" for c in digest):
+            raise ValueError(f"{hashes_name} entries look like NAME=<64 hex digits>")
+        table[digest] = name
+    return table

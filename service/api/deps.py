@@ -1,5 +1,5 @@
-"""Things routes depend on: the runtime (settings, store, executor), the caller's tenant,
-the submission rate limit, and the documented error responses."""
+"""Things routes depend on: the runtime (settings, store, executor), the caller's tenant (or,
+for operators' routes, an admin key), the submission rate limit, and the documented error responses."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from typing import Any
 from fastapi import Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 
-from ..errors import RateLimited, Unauthorized
+from ..errors import RateLimited, ServiceError, Unauthorized
 from ..settings import Settings, hash_key
 from ..store import Store
 from ..workers import Executor
@@ -47,6 +47,10 @@ class Runtime:
     keys: dict[str, str] = field(default_factory=dict)  # sha256 hex -> tenant
     limiter: RateLimiter | None = None
     stopping: threading.Event = field(default_factory=threading.Event)
+    admin_keys: dict[str, str] = field(init=False)  # sha256 hex -> operator's name
+
+    def __post_init__(self) -> None:
+        self.admin_keys = self.settings.admin_key_table()
 
 
 def runtime(request: Request) -> Runtime:
@@ -67,13 +71,43 @@ def tenant(request: Request, creds: HTTPAuthorizationCredentials | None = Securi
     if not presented:
         raise Unauthorized("an API key is required: 'Authorization: Bearer KEY' or 'X-API-Key: KEY'",
                            headers={"WWW-Authenticate": 'Bearer realm="costate"'})
-    digest = hash_key(presented)
-    found = None
-    for stored, name in rt.keys.items():  # look at every key: the time taken says nothing
-        if hmac.compare_digest(stored, digest):
-            found = name
+    found = match_key(rt.keys, presented)
     if found is None:
         raise Unauthorized("unknown API key", headers={"WWW-Authenticate": 'Bearer realm="costate"'})
+    return found
+
+
+class Forbidden(ServiceError):
+    status, slug, title = 403, "forbidden", "Forbidden"
+
+
+def admin(request: Request, creds: HTTPAuthorizationCredentials | None = Security(bearer),
+          key: str | None = Security(api_key)) -> str:
+    """The operator on an operators' route (/metrics): anyone when the service has no keys at all,
+    else the name of an admin key (a tenant's key is refused with 403: it reaches only its jobs)."""
+    rt = runtime(request)
+    if rt.settings.metrics_open:
+        return ""
+    presented = creds.credentials if creds is not None else key
+    if not presented:
+        raise Unauthorized("an admin key is required: 'Authorization: Bearer KEY' or 'X-API-Key: KEY'",
+                           headers={"WWW-Authenticate": 'Bearer realm="costate"'})
+    found = match_key(rt.admin_keys, presented)
+    if found is None:
+        if match_key(rt.keys, presented) is not None:
+            raise Forbidden("this route is for operators: it needs an admin key (COSTATE_ADMIN_KEYS), not a "
+                            "tenant's API key")
+        raise Unauthorized("unknown API key", headers={"WWW-Authenticate": 'Bearer realm="costate"'})
+    return found
+
+
+def match_key(table: dict[str, str], presented: str) -> str | None:
+    """The name of the presented key in ``table`` (sha256 hex -> name), or ``None``."""
+    digest = hash_key(presented)
+    found = None
+    for stored, name in table.items():  # look at every key: the time taken says nothing
+        if hmac.compare_digest(stored, digest):
+            found = name
     return found
 
 
@@ -91,6 +125,7 @@ def rate_limit(rt: Runtime, who: str) -> None:
 _DESCRIPTIONS = {
     400: "The request is malformed (not valid JSON, or not valid HTTP).",
     401: "No API key, or an unknown one (only when the service runs with keys).",
+    403: "The key is a tenant's; this route needs an admin key.",
     404: "No such resource (another tenant's job is not found either).",
     409: "The job is not in a state that allows this.",
     413: "The body or the spec is larger than the service accepts.",
@@ -104,6 +139,8 @@ _EXAMPLES: dict[int, dict[str, Any]] = {
     400: {"type": "about:blank", "title": "Bad Request", "status": 400, "detail": "the body is not valid JSON"},
     401: {"type": "urn:costate:error:unauthorized", "title": "Unauthorized", "status": 401,
           "detail": "unknown API key"},
+    403: {"type": "urn:costate:error:forbidden", "title": "Forbidden", "status": 403,
+          "detail": "this route is for operators: it needs an admin key (COSTATE_ADMIN_KEYS), not a tenant's API key"},
     404: {"type": "urn:costate:error:not-found", "title": "Not found", "status": 404,
           "detail": "no job 0f3c8f0b2f6e4a7e9d1c3b5a79e8d6c4"},
     409: {"type": "urn:costate:error:conflict", "title": "Conflict", "status": 409,

@@ -1,7 +1,8 @@
 """Isolation between tenants: every route that names a job, found from the OpenAPI document and
 from the routers the service includes (the viewer's pages and websocket are not in OpenAPI),
-answers another tenant 404 as if the job did not exist; keys are kept hashed and compared in
-constant time.
+answers another tenant 404 as if the job did not exist; the listings show a tenant its own jobs
+and sweeps only; /metrics (every tenant's counts) is for admin keys; keys are kept hashed and
+compared in constant time.
 """
 
 from __future__ import annotations
@@ -92,6 +93,9 @@ def test_another_tenant_cannot_reach_a_job_through_any_route(make_server):
                 assert r.status_code < 400, (path, r.status_code, r.text[:300])
         # listings
         assert bob.get("/jobs").json()["items"] == []
+        if sid is not None:
+            assert bob.get("/sweeps").json()["items"] == []
+            assert [s["id"] for s in alice.get("/sweeps").json()["items"]] == [sid]
         assert jid not in bob.get("/jobs", params={"problem": "brachistochrone", "status": "succeeded"}).text
         if any(p == "/viewer/status" for _, p in routes):
             assert jid not in bob.get("/viewer/status").text
@@ -132,7 +136,9 @@ def test_keys_are_kept_hashed_and_compared_in_constant_time(make_server):
     # both places that check a key compare digests with hmac.compare_digest, over every key
     from service.api import deps
 
-    sources = [inspect.getsource(deps.tenant)]
+    assert "match_key(rt.keys, presented)" in inspect.getsource(deps.tenant)
+    assert "match_key(rt.admin_keys, presented)" in inspect.getsource(deps.admin)
+    sources = [inspect.getsource(deps.match_key)]
     try:
         from web import access
 
@@ -142,3 +148,40 @@ def test_keys_are_kept_hashed_and_compared_in_constant_time(make_server):
     for src in sources:
         assert "hmac.compare_digest(" in src and "hash_key(presented)" in src, src
         assert "break" not in src and "return name" not in src  # no early exit on a match
+
+
+ADMIN = "ops-key-0123456789"
+
+
+def test_metrics_need_an_admin_key_once_keys_are_configured(make_server, tmp_path):
+    srv = make_server(workers=0, args=["--api-key", f"alice={ALICE}"], env={"COSTATE_ADMIN_KEYS": f"ops={ADMIN}"})
+    srv.start()
+    with srv.client() as c:
+        assert c.post("/jobs", json={"problem": "brachistochrone"}, headers={"X-API-Key": ALICE}).status_code == 202
+        r = c.get("/metrics", headers={"X-API-Key": ALICE})  # a tenant's key: every tenant's counts are not its
+        assert r.status_code == 403 and r.headers["content-type"].startswith("application/problem+json")
+        assert "admin key" in r.json()["detail"] and "costate_jobs" not in r.text
+        for headers in ({}, {"X-API-Key": "not-a-key-0123456789"}):
+            r = c.get("/metrics", headers=headers)
+            assert r.status_code == 401 and "costate_jobs" not in r.text, r.text
+        for headers in ({"X-API-Key": ADMIN}, {"Authorization": f"Bearer {ADMIN}"}):
+            r = c.get("/metrics", headers=headers)
+            assert r.status_code == 200 and 'costate_jobs{state="queued"} 1' in r.text, r.text
+        # an admin key is not a tenant's: it reaches no job
+        assert c.get("/jobs", headers={"X-API-Key": ADMIN}).status_code == 401
+    srv.stop(timeout=20)
+    # keys configured but no admin key: nobody reads the metrics; no key at all: everybody on loopback
+    closed = make_server(workers=0, data_dir=tmp_path / "closed", args=["--api-key", f"alice={ALICE}"]).start()
+    with closed.client(headers={"X-API-Key": ALICE}) as c:
+        assert c.get("/metrics").status_code == 403
+    open_ = make_server(workers=0, data_dir=tmp_path / "open").start()
+    with open_.client() as c:
+        assert c.get("/metrics").status_code == 200
+
+
+def test_an_admin_key_cannot_also_be_a_tenants_key():
+    from service.settings import Settings
+
+    with pytest.raises(ValueError, match="both an API key and an admin key"):
+        Settings(api_keys=[f"alice={ALICE}"], admin_keys=[f"ops={ALICE}"])
+    assert len(Settings(admin_key_hashes=["ops=" + "ab" * 32]).admin_key_table()) == 1

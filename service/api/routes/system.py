@@ -7,7 +7,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, PlainTextResponse
 
 from ... import jobs as logic
-from ..deps import errors, runtime, tenant
+from ..deps import admin, errors, runtime
 from ..schemas import Health, Readiness
 
 router = APIRouter(tags=["service"])
@@ -37,10 +37,13 @@ def ready(request: Request):
 
 
 @router.get("/metrics", summary="Prometheus metrics: jobs by state, queue depth, solve durations",
+            description="Every tenant's jobs counted together, so with keys configured only an admin key "
+                        "(`COSTATE_ADMIN_KEYS`) reads it; a tenant's key gets 403. Open when the service has "
+                        "no keys at all.",
             response_class=PlainTextResponse,
             responses={200: {"content": {"text/plain": {"schema": {"type": "string"}, "example":
-                             'costate_jobs{state="queued"} 3\ncostate_queue_depth 3\n'}}}, **errors()})
-async def metrics(request: Request, _tenant: str = Depends(tenant)) -> PlainTextResponse:
+                             'costate_jobs{state="queued"} 3\ncostate_queue_depth 3\n'}}}, **errors(403)})
+async def metrics(request: Request, _operator: str = Depends(admin)) -> PlainTextResponse:
     rt = runtime(request)
     counts = await run_in_threadpool(rt.store.counts)
     hist = await run_in_threadpool(rt.store.duration_histogram)
