@@ -64,6 +64,9 @@ class Horizon(_Strict):
     kind: Literal["receding", "shrinking"] = Field(
         "shrinking", description="receding: [t, t + length]; shrinking: [t, the spec's final time].")
     length: Positive | None = Field(None, description="Receding horizon length [s]; ignored when shrinking.")
+    min_length: NonNegative = Field(
+        0.0, description="Shrinking: once less than this remains [s], the last plan is flown without "
+                         "re-solving (terminal conditions on a very short horizon are easily infeasible).")
 
 
 class SoftOutput(_Strict):
@@ -205,9 +208,15 @@ class _Checker:
                 self.add(f"plant.{issue.path}", issue.message)
 
     def controller(self, c: Controller) -> None:
+        if self.spec.discrete_controls:
+            self.add("controller", "closed loops need continuous controls: this spec has discrete ones "
+                                   f"({', '.join(f'{p}.{c}' for p, c in self.spec.discrete_controls)})")
         if c.kind == "ocp":
             if c.horizon.kind == "receding" and c.horizon.length is None:
                 self.add("controller.horizon.length", "a receding horizon needs its length in seconds")
+            if c.horizon.kind == "receding" and len(self.spec.phases) > 1:
+                self.add("controller.horizon.kind", "a receding horizon needs a single-phase spec "
+                                                    f"(this one has {len(self.spec.phases)} phases): use shrinking")
             if c.linear_mpc is not None:
                 self.add("controller.linear_mpc", "only used when controller.kind is 'linear-mpc'")
         else:
@@ -244,19 +253,19 @@ class _Checker:
 
     def options(self, options: Mapping[str, Any]) -> None:
         try:
-            Options.model_validate(apply_dotted(self.spec.options.model_dump(), _dotted(options)))
+            Options.model_validate(apply_dotted(self.spec.options.model_dump(), dotted_keys(options)))
         except ValidationError as err:
             for e in err.errors(include_url=False):
                 self.add(f"controller.options.{format_path(e['loc'])}",
                          "unknown option" if e["type"] == "extra_forbidden" else e["msg"])
 
 
-def _dotted(options: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+def dotted_keys(options: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """Nested and dotted option keys alike as dotted keys ({"mesh": {"tolerance": 1}} -> mesh.tolerance)."""
     out: dict[str, Any] = {}
     for key, value in options.items():
         if isinstance(value, Mapping):
-            out.update(_dotted(value, f"{prefix}{key}."))
+            out.update(dotted_keys(value, f"{prefix}{key}."))
         else:
             out[f"{prefix}{key}"] = value
     return out
