@@ -39,7 +39,7 @@ class ProgressBar:
             self.stream.flush()
             self.last_draw = now
         elif not self.tty and (kind in ("mesh", "stage") and not step or step and (
-                now - self.last_draw >= 1.0 or event.get("step") == event.get("steps"))):
+                now - self.last_draw >= 1.0 or event.get("step", 0) + 1 >= event["steps"])):
             self.stream.write(self.line() + "\n")
             self.stream.flush()
             self.last_draw = now
@@ -65,7 +65,7 @@ class ProgressBar:
 
     def step_line(self) -> str:
         s = self.state
-        done, total = int(s.get("step", 0)), int(s["steps"])
+        done, total = int(s.get("step", 0)) + 1, int(s["steps"])  # "step" is an index, from 0
         filled = int(self.width * min(1.0, done / total))
         head = f"[{'#' * filled}{'.' * (self.width - filled)}] step {done}/{total}"
         if s.get("t") is not None:

@@ -156,7 +156,7 @@ def run(job: dict[str, Any], channel: Channel):
     parameters = job.get("parameters") or None
     if loop is not None:
         from problems.closed_loop import validate_closed_loop
-        from solvers import run_closed_loop
+        from solvers.closed_loop import run_closed_loop
 
         return run_closed_loop(spec, validate_closed_loop(loop, spec), parameters=parameters,
                                options=options or None, progress=progress)
@@ -167,9 +167,10 @@ def run(job: dict[str, Any], channel: Channel):
 
 def as_message(event: dict[str, Any]) -> dict[str, Any]:
     """A solver event as the worker relays it: a closed loop's ``step`` as a ``stage`` named
-    ``step k/N`` (so the job's progress says where the loop is), its fields kept."""
-    if event.get("kind") == "step":
-        return {**event, "kind": "stage", "stage": f"step {event.get('step')}/{event.get('steps')}"}
+    ``step k/N`` (so the job's progress says where the loop is; k counts from 1 while the
+    event's ``step`` is the document's index, from 0), its fields kept."""
+    if event.get("kind") == "step" and isinstance(event.get("step"), int):
+        return {**event, "kind": "stage", "stage": f"step {event['step'] + 1}/{event.get('steps')}"}
     return dict(event)
 
 
