@@ -174,14 +174,24 @@ class ForkedProc:
         return self.returncode
 
 
+class LogUnavailable(Exception):
+    """The solve log (the solve process's stdout and stderr) cannot be created."""
+
+    def __init__(self, path: Path, err: OSError):
+        super().__init__(f"the solve log {path} cannot be created: {err.strerror or err}")
+
+
 class SolveChild:
     """A solve process, started ahead of its job: forked by the zygote, or a fresh interpreter."""
 
     def __init__(self, cfg: WorkerConfig, log_path: Path, zygote: Zygote | None = None):
         self.cfg = cfg
         self.log_path = log_path
-        log_path.parent.mkdir(parents=True, exist_ok=True)
-        self.log_file = open(log_path, "wb")
+        try:
+            log_path.parent.mkdir(parents=True, exist_ok=True)
+            self.log_file = open(log_path, "wb")
+        except OSError as err:
+            raise LogUnavailable(log_path, err) from err
         r, w = os.pipe()
         try:
             if zygote is not None:
@@ -308,7 +318,7 @@ class SolveChild:
         if remove_log:
             try:
                 self.log_path.unlink()
-            except FileNotFoundError:
+            except OSError:  # gone, or its directory is read-only for now: nothing to keep
                 pass
 
 
@@ -366,7 +376,12 @@ class Worker:
                                     child.log_tail(500))
                         child.close()
                         time.sleep(1.0)
-                    child = self.new_child()
+                    try:
+                        child = self.new_child()
+                    except LogUnavailable as err:
+                        child = None
+                        self.fail_next_job(str(err))
+                        continue
                 try:
                     job = self.store.claim(self.owner, self.cfg.lease_seconds)
                 except Exception:
@@ -384,6 +399,18 @@ class Worker:
             if self.zygote is not None:
                 self.zygote.close()
             self.store.close()
+
+    def fail_next_job(self, why: str) -> None:
+        """No solve can start (its log cannot be created): the next queued job fails with that
+        cause instead of waiting on a worker that cannot run it; then a pause before trying again."""
+        log.error("%s", why)
+        try:
+            job = self.store.claim(self.owner, self.cfg.lease_seconds)
+            if job is not None:
+                self.store.finish(job["seq"], self.owner, "failed", error={"type": "log", "message": why})
+        except Exception:
+            log.exception("claim failed")
+        time.sleep(self.cfg.poll_seconds)
 
     def idle(self) -> None:
         if self.wake is not None:

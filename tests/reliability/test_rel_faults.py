@@ -175,6 +175,38 @@ def test_database_directory_read_only_for_a_moment(make_server, tmp_path):
     assert sum(j["status"] == "succeeded" for j in finals.values()) >= 1
 
 
+def test_a_solve_log_that_cannot_be_created_fails_its_job_not_the_worker(make_server, tmp_path):
+    srv = make_server(workers=1, env=FAST).start()
+    logs = srv.data_dir / "logs"
+    deadline = time.monotonic() + 120
+    while not list(logs.glob("worker-*.log")):  # the worker's next solve process is made, with its log
+        assert time.monotonic() < deadline, "the worker made no solve process"
+        time.sleep(0.1)
+    with srv.client() as c:
+        shutil.rmtree(logs)
+        logs.write_text("a file where the log directory was\n")  # no log can be created in there
+        try:
+            ids = [c.post("/jobs", json={"problem": "brachistochrone"}).json()["id"] for _ in range(3)]
+            finals = wait_all(c, ids, 120)
+        finally:
+            logs.unlink()
+            logs.mkdir()
+        after = c.post("/jobs", json={"problem": "brachistochrone"}).json()["id"]
+        finals.update(wait_all(c, [after], 60))
+        audit(c, ids + [after], finals)
+        assert c.get("/ready").json()["status"] == "ready"
+    # the first job had its solve process (and log) made before the directory went; the next ones
+    # fail with the log's problem as their cause; once the directory is back, jobs succeed again
+    assert [finals[j]["status"] for j in ids] == ["succeeded", "failed", "failed"], [finals[j]["error"] for j in ids]
+    for j in ids[1:]:
+        err = finals[j]["error"]
+        assert err["type"] == "log" and "solve log" in err["message"] and str(logs) in err["message"], err
+    assert finals[after]["status"] == "succeeded"
+    assert "restarting it" not in srv.log() and "died with exit code" not in srv.log()  # the worker went on
+    write_figures(tmp_path, "fault-log-unavailable", {"states": [finals[j]["status"] for j in ids + [after]],
+                                                      "cause": finals[ids[1]]["error"]["message"]})
+
+
 def test_disk_full_data_dir_on_a_tiny_tmpfs(make_server, tmp_path):
     mnt = tmp_path / "tiny"
     mnt.mkdir()
