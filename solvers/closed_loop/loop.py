@@ -296,6 +296,12 @@ class _Flight:
         tracking = self._tracking(phases)
         keep = sorted(set(np.linspace(0, len(self.plans) - 1, MAX_PLANS).round().astype(int).tolist())) \
             if len(self.plans) > MAX_PLANS else range(len(self.plans))
+        soft = {}
+        if hasattr(self.controller, "soft_violations") and phases:
+            ps = phases[0]
+            pm = self.model.phases[0]
+            soft = self.controller.soft_violations(np.array([ps.states[s] for s in pm.states]),
+                                                   np.array([ps.controls[c] for c in pm.controls]))
         doc = {
             "period": self.loop.period,
             "steps": self.steps,
@@ -304,6 +310,8 @@ class _Flight:
             "tracking": tracking,
             "violations": {k: v[1] for k, v in violations.items()},
             "relative_violations": {k: v[0] for k, v in violations.items()},
+            # Soft outputs of a linear MPC may be exceeded by design: reported, not held against the flight.
+            "soft_output_violations": soft,
             "real_time_factor": self.loop.period / median if median > 0 else None,
             "controller": self.loop.controller.kind,
         }

@@ -28,4 +28,4 @@ closed_loop:
       soft_outputs:
         - {expression: phi, lower: -0.3, upper: 0.3, weight: 1000}
         - {expression: theta, lower: -0.3, upper: 0.3, weight: 1000}
-      solver: qpoases
+      solver: osqp
