@@ -269,3 +269,52 @@ def dotted_keys(options: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[f"{prefix}{key}"] = value
     return out
+
+
+class Case(BaseModel):
+    """A closed-loop case document: a library problem, its parameters and options, and the loop."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    title: str = ""
+    description: str = ""
+    problem: str = Field(description="Name of a library problem.")
+    parameters: dict[str, float] = {}
+    options: dict[str, Any] = {}
+    closed_loop: dict[str, Any]
+
+
+def validate_case(data: Mapping[str, Any]) -> tuple[Case, Spec, ClosedLoop]:
+    """A case document checked whole: the problem exists, parameters and options are the
+    problem's, the loop is valid for it; raises :class:`SpecError` with every issue's path."""
+    from . import library
+
+    try:
+        case = Case.model_validate(data)
+    except ValidationError as err:
+        raise SpecError([SpecIssue(format_path([p for p in e["loc"] if p != "[key]"]), "unknown field"
+                                   if e["type"] == "extra_forbidden" else e["msg"])
+                         for e in err.errors(include_url=False)]) from None
+    try:
+        spec = library.get(case.problem)
+    except KeyError:
+        raise SpecError([SpecIssue("problem", f"unknown library problem '{case.problem}'"
+                                              f"{ex.suggest(case.problem, library.names())}")]) from None
+    issues: list[SpecIssue] = []
+    try:
+        constant_environment(spec, case.parameters)
+    except SpecError as err:
+        issues += err.issues
+    try:
+        Options.model_validate(apply_dotted(spec.options.model_dump(), dotted_keys(case.options)))
+    except ValidationError as err:
+        issues += [SpecIssue(f"options.{format_path(e['loc'])}",
+                             "unknown option" if e["type"] == "extra_forbidden" else e["msg"])
+                   for e in err.errors(include_url=False)]
+    try:
+        loop = validate_closed_loop(case.closed_loop, spec)
+    except SpecError as err:
+        issues += err.issues
+    if issues:
+        raise SpecError(issues)
+    return case, spec, loop

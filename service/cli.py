@@ -156,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from . import cli_remote; cli_remote.register(sub)  # noqa: E702  serve, submit, status, fetch, cancel
     from . import cli_sweep; cli_sweep.register(sub)  # noqa: E702  sweep
+    from . import cli_closed_loop; cli_closed_loop.register(sub)  # noqa: E702  closed-loop
 
     return parser
 
