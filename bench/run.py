@@ -12,7 +12,7 @@ Sections:
   (a) fixed grids, build + solve: costate, the hand-written CasADi baseline, rockit, pycollo
   (b) mesh refinement: costate's hp refinement vs pycollo's, F-8 relaxed and Goddard
   (c) the bunt base case refined to mesh tolerance 1e-5, cold
-  (d) a second solve of the same structure with other parameters vs the first
+  (d) a second solve of the same structure with other parameters (warm-started from the first, and cold) vs the first
 
 Writes the ``## Solver`` section of BENCHMARKS.md (the rest of the file is left as it is)
 and prints the same markdown.  Benchmarks measure; tests assert correctness.
@@ -394,27 +394,36 @@ def report(raw, info, reps, command, elapsed, fixed_cases, refine_cases, bunt_ca
     sd = raw.get("second", {}).get("costate", {})
     L.append("### (d) Second solve of the same structure with other parameters")
     L.append("")
-    L.append("In one process: `cache.clear()`, a first solve, then a second with a changed parameter (no warm "
-             "start: the built NLPs are what may be reused). Default options (hp refinement); F-8 as its "
+    L.append("In one process: `cache.clear()`, a first solve, then a second with a changed parameter "
+             "**warm-started from the first** (`warm_start=` the first's solution: IPOPT starts from its NLP "
+             "point, primal and dual, on its final mesh; the built NLPs are reused). For comparison, the "
+             "second **cold** (no warm start: only the built NLPs are reused), measured after "
+             "`cache.clear()` and an untimed first solve again. Default options (hp refinement); F-8 as its "
              "continuous relaxation; Goddard with its thrust constant Tc turned into a parameter (the library "
              "spec has none). Target: the second at least 5x faster than the first.")
     L.append("")
-    L.append("| problem | change | first [s] | second [s] | first / second | J first, second | second: build / nlp / mesh / verification [s] |")
-    L.append("|---|---|---|---|---|---|---|")
+    L.append("| problem | change | first [s] | second, warm [s] | first / second (warm) | second, cold [s] | "
+             "first / second (cold) | J first, warm second, cold second | warm second: mesh iterations, "
+             "IPOPT iterations | warm second: build / nlp / mesh / verification [s] |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
     for (p, label, ps), c in zip(second, second_cases):
         rs = sd.get(key(c), [])
         ok = [r for r in rs if "error" not in r]
         w1 = [r["first"]["wall"] for r in ok]
         w2 = [r["wall"] for r in ok]
+        wc = [r.get("cold", {}).get("wall") for r in ok]
         tm = [r.get("timing", {}) for r in ok]
         parts = " / ".join(_g(med([t.get(q) for t in tm]) or 0.0) for q in ("build", "nlp", "mesh", "verification"))
         j1 = ok[0]["first"].get("objective") if ok else None
         j2 = ok[0].get("objective") if ok else None
+        jc = ok[0].get("cold", {}).get("objective") if ok else None
+        its = f"{ok[0].get('mesh_iterations')}, {_iters(ok[0].get('iterations'))}" if ok else ""
         L.append(f"| {NAMES[p]} | {label} | {fmt_s(w1)} | {fmt_s(w2)} | {fmt_ratio(_ratios(w1, w2))} | "
-                 f"{_obj(j1)}, {_obj(j2)} | {parts} |")
+                 f"{fmt_s([w for w in wc if w is not None])} | {fmt_ratio(_ratios(w1, wc))} | "
+                 f"{_obj(j1)}, {_obj(j2)}, {_obj(jc)} | {its} | {parts} |")
         for r in rs:
             if "error" in r:
-                L.append(f"| {NAMES[p]} | failed | {r['error']} | | | | |")
+                L.append(f"| {NAMES[p]} | failed | {r['error']} | | | | | | | |")
     L.append("")
     L.append("### How the peers were set up")
     L.append("")
@@ -478,7 +487,7 @@ def summary(raw, fixed_cases, refine_cases, bunt_case, second_cases, second) -> 
         ok = [r for r in sd.get(key(c), []) if "error" not in r]
         pairs.append((NAMES[p], med(_ratios([r["first"]["wall"] for r in ok], [r["wall"] for r in ok]))))
     txt, v = worst(pairs, False)
-    rows.append(("second solve: first / second", ">= 5", txt, v is not None and v >= 5))
+    rows.append(("second solve: first / second (warm-started from the first)", ">= 5", txt, v is not None and v >= 5))
     L = ["### Against issue 3's targets", "", "Worst case over the problems of each row (median of the "
          "per-repetition ratios); details below.", "", "| target | wanted | measured | met |", "|---|---|---|---|"]
     L += [f"| {a} | {b} | {c} | {'yes' if d else '**no**'} |" for a, b, c, d in rows]

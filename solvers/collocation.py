@@ -34,16 +34,23 @@ COLD = {"mu_strategy": "adaptive"}
 #: (Measured on F-8, the bunt and Lotka-Volterra: IPOPT's warm_start_init_point
 #: without good multipliers stalled F-8's second mesh for 3000 iterations.)
 WARM = {"mu_init": 1e-6, "bound_push": 1e-9, "bound_frac": 1e-9, "mu_strategy": "monotone"}
-#: A start from an earlier solve's own NLP point (its primal AND dual values, same scaling):
-#: IPOPT's warm_start_init_point, the multipliers kept off their bounds as little as possible.
-DUAL = {**WARM, "warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
-        "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
-        "warm_start_mult_bound_push": 1e-9}
-STARTS = {"cold": COLD, "warm": WARM, "dual": DUAL}
+#: A refined mesh from the previous mesh's point, its multipliers carried over
+#: (:func:`transfer_duals`): IPOPT's warm_start_init_point, multipliers kept off their bounds as
+#: little as possible.
+REFINE = {**WARM, "warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
+          "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
+          "warm_start_mult_bound_push": 1e-9}
+#: A start from an earlier solve's own NLP point on the same mesh (its primal and dual values,
+#: same scaling): as close to the optimum as IPOPT can start.  (A smaller barrier parameter than
+#: 1e-9 did not cut Goddard's or F-8's iterations further; on refined meshes 1e-9 instead of 1e-6
+#: halves IPOPT's iterations but moves where the refinement ends, see BENCHMARKS.md.)
+DUAL = {**REFINE, "mu_init": 1e-9}
+STARTS = {"cold": COLD, "warm": WARM, "refine": REFINE, "dual": DUAL}
 
 
 def ipopt_options(opts: Options, start: str) -> dict[str, Any]:
-    """IPOPT's options for a ``start`` of "cold", "warm" (primal guess near the optimum) or "dual"."""
+    """IPOPT's options for a ``start``: "cold", "warm" (a primal guess near the optimum), "refine" or
+    "dual" (primal and dual values of a solved mesh)."""
     o: dict[str, Any] = {
         "tol": opts.nlp.tolerance,
         "acceptable_tol": opts.nlp.acceptable_tolerance,
@@ -98,20 +105,19 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
         w0, lbw, ubw, lbg, ubg = _pack(tr, model, bounds, guess, scales)
         p = tr.parameters(P, meshes, scales)
         sign = -1.0 if spec.objective.sense == "maximize" else 1.0
-        duals = None
+        duals, start = None, "warm" if it > 0 or warm_start is not None else "cold"
         if it == 0 and restart is not None and _fits(restart, tr, meshes):
             w0 = np.clip(np.asarray(restart.w), lbw, ubw)
-            duals = (np.asarray(restart.lam_w), np.asarray(restart.lam_g))
-        elif it > 0 and kept is not None and REFINE_DUALS:
-            duals = transfer_duals(*kept, tr, meshes)
+            duals, start = (np.asarray(restart.lam_w), np.asarray(restart.lam_g)), "dual"
+        elif it > 0 and kept is not None:
+            duals, start = transfer_duals(*kept, tr, meshes), "refine"
 
         def nlp_report(e: dict[str, Any], it: int = it) -> None:
             report({**e, "mesh_iteration": it})
 
-        start = "dual" if duals is not None else "warm" if it > 0 or warm_start is not None else "cold"
         built = tr.prepare(ipopt_options(opts, start))
         res = tr.solve(w0, lbw, ubw, lbg, ubg, p, scales.J, sign, deadline, report=nlp_report, duals=duals)
-        if start == "dual" and res.status not in ("optimal", "acceptable"):
+        if duals is not None and res.status not in ("optimal", "acceptable"):
             # The earlier point's multipliers misled IPOPT: the same mesh from its primal point alone.
             built += tr.prepare(ipopt_options(opts, "warm"))
             res0 = res
@@ -201,9 +207,6 @@ def _meshes_of(sol: Solution, default: list[PhaseMesh]) -> list[PhaseMesh]:
         except (IndexError, ZeroDivisionError):
             out.append(m)
     return out
-
-
-REFINE_DUALS = True
 
 
 def transfer_duals(old: Transcription, res: NLPResult, old_meshes: list[PhaseMesh], new: Transcription,

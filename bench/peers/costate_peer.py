@@ -8,7 +8,10 @@ Cases (JSON, see ``protocol.py``):
 * ``{"problem": P, "refine": true}``: costate's default hp refinement (F-8 relaxed likewise);
   ``options`` may add dotted options.
 * ``{"problem": P, "second": [params1, params2]}``: solve with ``params1`` cold, then the same
-  structure with ``params2`` in the same process (the built NLP is reused), both timed.
+  structure with ``params2`` warm-started from that solution (``warm_start=``) in the same process
+  (the built NLPs are reused), both timed; the result's ``cold`` is the second solved without a
+  warm start, after ``cache.clear()`` and an untimed first solve again (so it reuses what the first
+  built, not what the warm second built).
 
 Every case starts with ``solvers.cache.clear()``, so nothing built for an earlier case is
 reused.  Besides the wall time of the call, the result carries ``Solution.timing`` and the
@@ -48,7 +51,8 @@ def spec_of(name: str) -> Any:
     return validate(doc)
 
 
-def _solve(name: str, params: dict[str, float] | None, options: dict[str, Any]) -> tuple[Any, float]:
+def _solve(name: str, params: dict[str, float] | None, options: dict[str, Any],
+           warm_start: Any = None) -> tuple[Any, float]:
     from solvers import solve
     from solvers.collocation import solve_collocation
     from solvers.solve import resolve_options
@@ -57,9 +61,9 @@ def _solve(name: str, params: dict[str, float] | None, options: dict[str, Any]) 
     t0 = time.perf_counter()
     if name == "f8":
         sol = solve_collocation(spec, dict(params or {}), resolve_options(spec, options),
-                                relaxation=F8_RELAXATION)
+                                warm_start=warm_start, relaxation=F8_RELAXATION)
     else:
-        sol = solve(spec, parameters=params, options=options)
+        sol = solve(spec, parameters=params, options=options, warm_start=warm_start)
     return sol, time.perf_counter() - t0
 
 
@@ -92,9 +96,13 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
         p1, p2 = case["second"]
         s1, w1 = _solve(name, p1, options)
         first = _summary(s1, w1)
-        s2, w2 = _solve(name, p2, options)
+        s2, w2 = _solve(name, p2, options, warm_start=s1)
         out = _summary(s2, w2)
         out["first"] = first
+        cache.clear()
+        _solve(name, p1, options)
+        s3, w3 = _solve(name, p2, options)
+        out["cold"] = _summary(s3, w3)
         return out
     if not case.get("refine"):
         options.update({"mesh.max_iterations": 0, "mesh.initial_intervals": int(case["K"]),
