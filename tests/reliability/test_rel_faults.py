@@ -2,7 +2,9 @@
 
 After each: no accepted job lost or duplicated, every job in a final state (with a cause
 when it did not succeed), and the service serving again within seconds.  Loads here are
-``COSTATE_FAULT_JOBS`` (default 24) jobs from 10 clients; the solving is real.
+``COSTATE_FAULT_JOBS`` (default 24) jobs from 10 clients; the solving is real.  The kills run
+on both stores (``database``: SQLite, and a fresh PostgreSQL database); the faults of the
+filesystem are SQLite's (its data directory).
 """
 
 from __future__ import annotations
@@ -32,8 +34,17 @@ def fault_jobs() -> int:
     return max(1, int(os.environ.get("COSTATE_FAULT_JOBS", 24)))
 
 
-def _store(data_dir: Path) -> Store:
-    return Store(f"sqlite:///{(data_dir / 'costate.sqlite').resolve()}")
+def _store(data_dir: Path, database: str | None = None) -> Store:
+    return Store(database or f"sqlite:///{(data_dir / 'costate.sqlite').resolve()}")
+
+
+def _kind(database: str | None) -> str:
+    return database.split(":", 1)[0].split("+", 1)[0] if database else "sqlite"
+
+
+def _on(database: str | None) -> list[str]:
+    """``costate serve`` arguments for the store under test."""
+    return ["--database", database] if database else []
 
 
 def _wait_running(c: httpx.Client, job_id: str, timeout: float = 60.0) -> dict:
@@ -88,24 +99,24 @@ def _settle(srv, load: Load, extra: list[str], tmp_path: Path, name: str, timeou
     return finals
 
 
-def test_kill_9_of_a_solve_during_load(make_server, tmp_path):
-    srv = make_server(workers=2, env=FAST).start()
-    store = _store(srv.data_dir)
+def test_kill_9_of_a_solve_during_load(make_server, tmp_path, database):
+    srv = make_server(workers=2, env=FAST, args=_on(database)).start()
+    store = _store(srv.data_dir, database)
     with srv.client() as c:
         victim = c.post("/jobs", json=LONG).json()["id"]
         _wait_running(c, victim)
         load = Load(srv.url, fault_jobs()).start()
         os.kill(store.solve_pid(victim), signal.SIGKILL)
         serving_again(srv.url)
-    finals = _settle(srv, load, [victim], tmp_path, "fault-kill-solve")
+    finals = _settle(srv, load, [victim], tmp_path, f"fault-kill-solve-{_kind(database)}")
     assert finals[victim]["status"] == "failed" and finals[victim]["error"]["type"] == "crash"
     assert all(finals[j]["status"] == "succeeded" for j in load.accepted)
     store.close()
 
 
-def test_kill_9_of_a_worker_during_load(make_server, tmp_path):
-    srv = make_server(workers=2, env=FAST).start()
-    store = _store(srv.data_dir)
+def test_kill_9_of_a_worker_during_load(make_server, tmp_path, database):
+    srv = make_server(workers=2, env=FAST, args=_on(database)).start()
+    store = _store(srv.data_dir, database)
     with srv.client() as c:
         victim = c.post("/jobs", json={**LONG, "options": {**LONG["options"], "limits": {"wall_time": 8}}}).json()["id"]
         _wait_running(c, victim)
@@ -113,7 +124,7 @@ def test_kill_9_of_a_worker_during_load(make_server, tmp_path):
         load = Load(srv.url, fault_jobs()).start()
         os.kill(worker_pid, signal.SIGKILL)
         assert serving_again(srv.url) < 15
-    finals = _settle(srv, load, [victim], tmp_path, "fault-kill-worker")
+    finals = _settle(srv, load, [victim], tmp_path, f"fault-kill-worker-{_kind(database)}")
     # the dead worker's job is re-queued by the reaper and runs again (to its wall-time limit)
     assert finals[victim]["status"] in ("failed", "succeeded"), finals[victim]
     assert all(finals[j]["status"] == "succeeded" for j in load.accepted)
@@ -122,8 +133,8 @@ def test_kill_9_of_a_worker_during_load(make_server, tmp_path):
     store.close()
 
 
-def test_kill_9_of_the_whole_service_then_restart(make_server, tmp_path):
-    srv = make_server(workers=2, env=FAST).start()
+def test_kill_9_of_the_whole_service_then_restart(make_server, tmp_path, database):
+    srv = make_server(workers=2, env=FAST, args=_on(database)).start()
     load = Load(srv.url, fault_jobs() * 2, retry_seconds=90).start()
     deadline = time.monotonic() + 60
     while len(load.accepted) < fault_jobs() // 2 and time.monotonic() < deadline:
@@ -135,7 +146,7 @@ def test_kill_9_of_the_whole_service_then_restart(make_server, tmp_path):
     assert restarted < 30
     serving_again(srv.url)
     # clients retried with their Idempotency-Key: no submission became two jobs, none was lost
-    finals = _settle(srv, load, [], tmp_path, "fault-kill-service")
+    finals = _settle(srv, load, [], tmp_path, f"fault-kill-service-{_kind(database)}")
     assert all(j["status"] == "succeeded" for j in finals.values()), \
         [j["error"] for j in finals.values() if j["status"] != "succeeded"]
 
