@@ -400,6 +400,39 @@ def build_track(solution: Solution, spec: Spec | None = None, parameters: Mappin
                  units=units, labels=labels, warnings=warnings)
 
 
+class Hints:
+    """The view hints of ``track`` evaluated on samples a solution does not hold as phases (a
+    closed loop's plans and measured states), in one of ``solution``'s phases."""
+
+    def __init__(self, track: Track, solution: Solution, spec: Spec | None, parameters: Mapping[str, Any] | None):
+        self.spec, self.track = spec, track
+        self.phases = {ph.name: ph for ph in solution.phases}
+        self.env = _global_environment(spec, solution, parameters, [])
+        self.trees = []
+        for text in track.axes:
+            try:
+                self.trees.append(ex.parse(text))
+            except ex.ExpressionError:
+                self.trees.append(None)
+
+    def points(self, phase: str, times: Sequence[float], states: Mapping[str, Sequence[float]],
+               controls: Mapping[str, Sequence[float]]) -> np.ndarray:
+        """(n, 3) hint values; 0 on an axis that cannot be evaluated (the track has said why)."""
+        ph = self.phases.get(phase) or next(iter(self.phases.values()))
+        t = np.asarray(times, dtype=float)
+        names = [p.name for p in self.spec.phases] if self.spec is not None else []
+        index = names.index(ph.name) if ph.name in names else len(names)
+        values = _phase_values(self.spec, index, ph, t, {k: np.asarray(v, float) for k, v in states.items()},
+                               {k: np.asarray(v, float) for k, v in controls.items()}, self.env, [], set())
+        cols = []
+        for tree in self.trees:
+            try:
+                cols.append(_as_array(_evaluate(tree, values), len(t)) if tree is not None else np.zeros(len(t)))
+            except Exception:  # noqa: BLE001 - a name the plan lacks: that axis stays at 0
+                cols.append(np.zeros(len(t)))
+        return np.nan_to_num(np.column_stack(cols)) if len(t) else np.zeros((0, 3))
+
+
 # --------------------------------------------------------------------- layout
 def nice_step(span: float, cells: int = 10) -> float:
     """A round number (1, 2 or 5 times a power of ten) near ``span / cells``."""

@@ -46,6 +46,7 @@ class JobSource:
     last_event: int = 0
     gone: bool = False
     mesh: dict[str, Any] | None = None   # the data of the last 'mesh' event (the live document's)
+    steps: dict[int, dict[str, Any]] = field(default_factory=dict)  # a closed loop's step events so far
     problems: list[str] = field(default_factory=list)
 
     @property
@@ -110,6 +111,9 @@ class JobSource:
                 self.mesh = e["data"]
             elif e["kind"] == "state" and e["data"].get("status") in ("queued", "running"):
                 self.mesh = None  # a new attempt starts over
+                self.steps = {}
+            elif e["data"].get("steps") is not None and isinstance(e["data"].get("step"), int):
+                self.steps[e["data"]["step"]] = e["data"]  # a closed loop's step (a 'stage' event)
 
     def _read_document(self) -> bool:
         assert self.job is not None
@@ -138,6 +142,12 @@ class JobSource:
         self.solution, self.body, self.kind, self.etag = solution, body, kind, etag
         return True
 
+    @property
+    def closed_loop(self) -> dict[str, Any] | None:
+        """A closed-loop job's loop (the service keeps it with the job's options)."""
+        loop = ((self.job or {}).get("options") or {}).get("closed_loop")
+        return loop if isinstance(loop, dict) else None
+
     # ------------------------------------------------------------ for display
     def progress_text(self) -> str:
         """One line: status; while running the stage, NLP iteration and the mesh iteration shown."""
@@ -150,6 +160,15 @@ class JobSource:
         sol = self.solution
         if st == "queued":
             return bits[0] + " (waiting for a worker)"
+        if st == "running" and self.closed_loop is not None and self.steps:
+            last = self.steps[max(self.steps)]
+            at = f" at t = {last['t']:.6g}" if isinstance(last.get("t"), (int, float)) else ""
+            bits.append(f"step {last['step'] + 1} of {last['steps']}{at}")
+            if last.get("status"):
+                bits.append(f"last re-solve {md(str(last['status']))}")
+            if self.body is not None:
+                bits.append("shown: the open-loop plan (the flown path comes with the result)")
+            return " · ".join(bits)
         if st == "running":
             if prog.get("stage"):
                 bits.append(md(str(prog["stage"])))

@@ -1,0 +1,103 @@
+"""A closed-loop job in the viewer, in a real browser against a real ``costate serve`` flying for
+real: the flown path beside the open-loop plan, the plan slider scrubbing through the re-solved
+plans (each drawn from the state measured at its step), the loop's figures, and the steps so far
+while the loop runs."""
+
+from __future__ import annotations
+
+import re
+import time
+
+import pytest
+
+from web_helpers import open_viewer, pose, scene_names, submit, wait_for, wait_for_nodes
+
+FLOWN = "/solutions/m0/path/track"
+OPEN_LOOP = "/closed_loop/open_loop/track"
+STEPS = 5  # flight-level-gust for 10 s: five periods of 2 s
+
+
+@pytest.fixture(scope="module")
+def flight(server) -> tuple[str, dict]:
+    """A closed-loop job of a library case, flown to the end, and its document."""
+    with server.client() as c:
+        job_id = submit(c, {"case": "flight-level-gust", "closed_loop": {"duration": 2.0 * STEPS}})
+        job = wait_for(c, job_id, timeout=300)
+        assert job["status"] == "succeeded", job
+        doc = c.get(f"/jobs/{job_id}/solution").json()
+    assert [s["step"] for s in doc["closed_loop"]["steps"]] == list(range(STEPS))
+    return job_id, doc
+
+
+def plan_nodes(page) -> list[str]:
+    return sorted(n for n in scene_names(page) if n.startswith("/closed_loop/plan/"))
+
+
+def test_flown_path_open_loop_plan_and_plan_slider(server, flight, new_context):
+    job_id, doc = flight
+    plans = [p["step"] for p in doc["closed_loop"]["plans"]]
+    assert plans == list(range(STEPS))
+    ctx, _ = new_context()
+    page = ctx.new_page()
+    open_viewer(page, f"{server.url}/jobs/{job_id}/viewer/")
+    first = [f"/closed_loop/plan/step_{plans[0]}", f"/closed_loop/plan/measured_{plans[0]}"]
+    wait_for_nodes(page, [FLOWN, OPEN_LOOP, *first])
+    assert plan_nodes(page) == sorted(first)  # one plan at a time
+
+    body = page.locator("body").inner_text()
+    assert "closed loop (ocp)" in body and f"{STEPS} steps of 2 s" in body
+    assert "real-time factor" in body and "median re-solve" in body
+    assert "tracking error" in body and "largest violations" in body
+    assert "plan of step 0 from t = 0" in body
+
+    # The plan slider (the second slider: the first is the time) picks the last plan: its line and
+    # its measured state replace the first's, and the time cursor goes to its step.
+    marker = "/solutions/m0/vehicle"
+    page.wait_for_function("(n) => window.__viserMutable.nodePoseData[n] !== undefined", arg=marker)
+    start_marker = pose(page, marker)
+    start_measured = pose(page, first[1])
+    page.get_by_role("slider").nth(1).focus()
+    page.keyboard.press("End")
+    last = [f"/closed_loop/plan/step_{plans[-1]}", f"/closed_loop/plan/measured_{plans[-1]}"]
+    wait_for_nodes(page, last)
+    page.wait_for_function("(names) => names.every(n => !(n in window.__viserSceneTree.getState()))",
+                           arg=first, timeout=20000)
+    assert plan_nodes(page) == sorted(last)
+    assert f"plan of step {plans[-1]} from t = {doc['closed_loop']['plans'][-1]['t']:.6g}" in \
+        page.locator("body").inner_text()
+    end_measured = pose(page, last[1])
+    assert max(abs(a - b) for a, b in zip(start_measured[:3], end_measured[:3])) > 1e-3
+    deadline = time.monotonic() + 20
+    while max(abs(a - b) for a, b in zip(pose(page, marker)[:3], start_marker[:3])) < 1e-3:
+        assert time.monotonic() < deadline, "the time cursor did not follow the plan slider"
+        page.wait_for_timeout(200)
+
+    # And back to the first plan.
+    page.keyboard.press("Home")
+    wait_for_nodes(page, first)
+    page.wait_for_function("(names) => names.every(n => !(n in window.__viserSceneTree.getState()))",
+                           arg=last, timeout=20000)
+
+
+def test_running_loop_shows_the_steps_so_far(server, new_context):
+    with server.client() as c:
+        # 400 periods of 0.1 s: long enough to watch, cancelled at the end.
+        job_id = submit(c, {"case": "flight-level-gust", "closed_loop": {"period": 0.1}})
+        ctx, _ = new_context()
+        page = ctx.new_page()
+        open_viewer(page, f"{server.url}/jobs/{job_id}/viewer/")
+        pattern = re.compile(r"steps so far: (\d+) of (\d+)")
+        counts = []
+        deadline = time.monotonic() + 240
+        while len(set(counts)) < 2:
+            assert time.monotonic() < deadline, page.locator("body").inner_text()
+            found = pattern.search(page.locator("body").inner_text())
+            if found:
+                counts.append(int(found.group(1)))
+                assert int(found.group(2)) == 400
+            page.wait_for_timeout(300)
+        assert counts == sorted(counts)  # the count grows as steps land
+        body = page.locator("body").inner_text()
+        assert "running" in body and "shown: the open-loop plan" in body
+        assert c.post(f"/jobs/{job_id}/cancel").status_code == 202
+        assert wait_for(c, job_id, timeout=60)["status"] == "cancelled"
