@@ -37,12 +37,18 @@ class NLPOptions(_Strict):
 
 
 class MINLPOptions(_Strict):
-    strategy: Literal["global", "two-phase"] = "global"
+    strategy: Literal["global", "two-phase", "bonmin"] = "global"
     relaxation: Literal["convexified", "continuous"] = "convexified"
     max_switches: int = Field(30, ge=0, le=200, description="Most switches a rounded structure may have.")
     min_dwell: float = Field(0.0, ge=0, description="Minimum arc duration after rounding.")
     starts: int = Field(24, ge=1, le=512, description="Starting points of the global search.")
     time_limit: float = Field(120.0, gt=0, description="Wall-time budget of the search [s].")
+    parallel: int = Field(0, ge=0, le=64, description="Processes for the independent switching-time solves: "
+                          "0 = min(2, cores), 1 = serial (always serial inside a daemonic process).")
+    bonmin_intervals: int = Field(20, ge=1, le=1000,
+                                  description="Strategy bonmin: intervals of the fixed grid, one value each.")
+    node_limit: int = Field(2000, ge=1, le=10_000_000, description="Strategy bonmin: branch-and-bound nodes.")
+    polish: bool = Field(True, description="Strategy bonmin: optimise the switching times of its structure.")
 
 
 class VerificationOptions(_Strict):

@@ -14,7 +14,7 @@ from .. import cache, verify
 from ..bounds import numeric_bounds
 from ..collocation import solve_collocation
 from ..model import parameter_vector
-from . import structure
+from . import bonmin, parallel, structure
 from .arcs import Arc, arc_name, arc_spec, fold_equal, merge
 
 Progress = Callable[[dict[str, Any]], None]
@@ -35,7 +35,7 @@ def solve_minlp(spec: Spec, parameters: dict[str, float], opts: Options, progres
     report = progress or (lambda e: None)
     m = opts.minlp
     deadline = t_start + min(opts.limits.wall_time, m.time_limit)
-    relaxations = [m.relaxation] if m.strategy == "two-phase" else \
+    relaxations = [m.relaxation] if m.strategy != "global" else \
         [m.relaxation] + [r for r in ("convexified", "continuous") if r != m.relaxation]
 
     # Phase I: relaxations.
@@ -50,42 +50,77 @@ def solve_minlp(spec: Spec, parameters: dict[str, float], opts: Options, progres
         first.message = f"relaxation failed: {first.message}"
         return first
 
-    # Structures to optimise.
+    results: list[tuple[str, Solution, dict[int, list[Arc]]]] = []
     candidates: list[tuple[str, dict[int, list[Arc]], Solution | None]] = []
-    for rel, r in solved_relaxed.items():
-        for how, arcs in structure.from_relaxed(spec, r, parameters, m.max_switches, m.min_dwell):
-            candidates.append((f"{rel} relaxation, {how}", arcs, r))
+    grid: bonmin.GridResult | None = None
+    if m.strategy == "bonmin":
+        # A direct MINLP on a fixed grid, its structure then polished.
+        report({"kind": "stage", "stage": f"Bonmin on {m.bonmin_intervals} intervals"})
+        grid = bonmin.solve_grid(spec, parameters, opts, next(iter(solved_relaxed.values())), deadline)
+        label = f"Bonmin on {grid.intervals} intervals"
+        if grid.arcs:
+            results.append((label, grid.solution, grid.arcs))
+            if m.polish:
+                candidates.append((f"{label}, switching times optimised", grid.arcs, grid.solution))
+    else:
+        for rel, r in solved_relaxed.items():
+            for how, arcs in structure.from_relaxed(spec, r, parameters, m.max_switches, m.min_dwell):
+                candidates.append((f"{rel} relaxation, {how}", arcs, r))
     discrete_phases = {i for i, ph in enumerate(spec.phases) if any(c.discrete for c in ph.controls.values())}
     if m.strategy == "global" and len(discrete_phases) == 1:
         for label, arcs in structure.alternating(spec, parameters, _horizons(spec, parameters, solved_relaxed),
                                                  min(m.max_switches + 1, MAX_START_ARCS))[:m.starts]:
             candidates.append((label, arcs, None))
 
-    # Phase II: switching-time optimisation of every distinct structure.
+    # Phase II: switching-time optimisation of every distinct structure, in waves of independent
+    # solves (the two-phase branch and bound adds a wave of children: arcs that collapsed removed).
     sto_opts = _sto_options(opts)
-    results: list[tuple[str, Solution, dict[int, list[Arc]]]] = []
+    n_proc = parallel.processes(m.parallel)
     seen: set[Any] = set()
-    queue = list(candidates)
-    while queue:
-        label, arcs, ref = queue.pop(0)
-        key = _key(arcs)
-        if key in seen:
-            continue
-        seen.add(key)
-        if time.perf_counter() > deadline:
-            break
-        report({"kind": "stage", "stage": f"switching times: {label}"})
-        out = switching_time_solve(spec, parameters, sto_opts, arcs, ref, progress, deadline)
-        if out is None:
-            continue
-        sol, durations = out
-        results.append((label, sol, arcs))
-        if m.strategy == "two-phase" and sol.solved:
-            # Branch and bound over arc sequences: drop an arc that collapsed, re-optimise.
-            for child in _collapsed_children(sol, arcs, durations):
-                queue.append((f"{label}, arc removed", child, sol))
+    wave = candidates
+    while wave and time.perf_counter() <= deadline:
+        todo = []
+        for label, arcs, ref in wave:
+            key = _key(arcs)
+            if key not in seen:
+                seen.add(key)
+                todo.append((label, arcs, ref))
+        tasks = [(spec, parameters, sto_opts, arcs, ref, deadline) for _, arcs, ref in todo]
+        if n_proc > 1 and len(tasks) > 1:
+            report({"kind": "stage", "stage": f"switching times: {len(tasks)} structures on {n_proc} processes"})
+            outs = parallel.ordered_map(_solve_task, tasks, n_proc)
+        else:
+            outs = (_solve_task(t, progress, f"switching times: {label}") for t, (label, _, _) in zip(tasks, todo))
+        wave = []
+        for (label, arcs, _), out in zip(todo, outs):
+            if out is None:
+                continue
+            sol, durations = out
+            results.append((label, sol, arcs))
+            if m.strategy == "two-phase" and sol.solved:
+                for child in _collapsed_children(sol, arcs, durations):
+                    wave.append((f"{label}, arc removed", child, sol))
 
-    return _report(spec, parameters, opts, relaxed, results, t_start)
+    best = _report(spec, parameters, opts, relaxed, results, t_start)
+    if grid is not None:
+        if not grid.arcs:
+            best.message = f"{grid.solution.message}; {best.message}"
+        best.minlp["bonmin"] = {"status": grid.status, "objective": grid.solution.objective,
+                                "seconds": grid.seconds, "intervals": grid.intervals,
+                                "switches": sum(d.switches for d in grid.solution.discrete.values())}
+    return best
+
+
+def _solve_task(task: tuple[Any, ...], progress: Progress | None = None,
+                stage: str = "") -> tuple[Solution, dict[int, list[float]]] | None:
+    """One switching-time solve of the search (module level: it may run in a worker process,
+    where there is no progress stream).  None once the search's deadline has passed."""
+    spec, parameters, opts, arcs, ref, deadline = task
+    if time.perf_counter() > deadline:
+        return None
+    if progress is not None:
+        progress({"kind": "stage", "stage": stage})
+    return switching_time_solve(spec, parameters, opts, arcs, ref, progress, deadline)
 
 
 def _horizons(spec: Spec, parameters: dict[str, float],

@@ -1,0 +1,40 @@
+"""Independent solves in worker processes, results in task order.
+
+The search's switching-time solves do not depend on each other, so they may
+run in a pool.  The start method is ``fork`` where the platform has it: the
+children inherit the models the relaxations built (``forkserver`` would
+rebuild them in every child).  A daemonic process (a Dask worker, a
+multiprocessing pool's own worker) may not have children: there the map is
+serial.  Results come back in task order whatever the number of processes, so
+the search picks the same best solution serial or parallel.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from typing import Any, Callable, Iterable, Iterator
+
+START_METHOD = "fork" if "fork" in mp.get_all_start_methods() else "forkserver"
+
+
+def processes(requested: int) -> int:
+    """Processes to use: ``requested`` (0 = min(2, cores)), 1 inside a daemonic process."""
+    if mp.current_process().daemon:
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, requested or min(2, cores))
+
+
+def ordered_map(fn: Callable[[Any], Any], tasks: Iterable[Any], n: int) -> Iterator[Any]:
+    """``fn`` over ``tasks`` on ``n`` processes (serially in this one when ``n`` is 1 or there is at
+    most one task), yielding each result as soon as it and those before it are done."""
+    tasks = list(tasks)
+    if n <= 1 or len(tasks) <= 1:
+        yield from map(fn, tasks)
+        return
+    with mp.get_context(START_METHOD).Pool(min(n, len(tasks))) as pool:
+        yield from pool.imap(fn, tasks, chunksize=1)
