@@ -182,3 +182,16 @@ def test_cli_submits_a_case_with_a_closed_loop_file_and_watches_it(server, tmp_p
     r = costate("submit", "flight-level-gust", "--closed-loop", str(tmp_path / "missing.json"),
                 "--server", server.url)
     assert r.returncode == 2 and "missing.json" in r.stderr
+
+
+@pytest.mark.solve
+def test_wall_time_limit_ends_a_closed_loop(server):
+    with server.client() as c:
+        # 2000 steps of 0.02 s under a 3 s wall-time limit (the worker ends it after its kill margin).
+        job = c.post("/jobs", json={"case": "flight-level-gust", "closed_loop": {"period": 0.02, "max_steps": 2000},
+                                    "options": {"limits.wall_time": 3}}).json()
+        assert job["options"]["limits"]["wall_time"] == 3
+        final = wait_for(c, job["id"], timeout=120)
+        assert final["status"] == "failed" and final["error"]["type"] == "wall_time", final
+        steps = [e["data"] for e in read_events(c, job["id"]) if "steps" in e["data"]]
+        assert steps and steps[-1]["step"] + 1 < steps[-1]["steps"] == 2000
