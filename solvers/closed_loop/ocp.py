@@ -2,9 +2,13 @@
 
 Each re-solve runs on a fixed mesh by default, the open-loop plan's final mesh
 stretched over the new horizon (mesh refinement only when the controller's
-options ask for it), warm-started from the previous plan shifted in time: the
-warm-start document holds the previous plan sampled at the new mesh's nodes
-(past its end, its last values), so IPOPT starts next to the answer.
+options ask for it), warm-started from the previous plan: the warm-start
+document holds the previous plan shifted in time (sampled at the new mesh's
+nodes; past its end, its last values), which sets the mesh and the horizon and
+is the primal guess, and the previous plan's own NLP point (primal and dual),
+which :func:`solvers.solve` starts IPOPT from when the structure and mesh match,
+as they do from the second step on.  (Measured on flight-level-gust: 10-11 IPOPT
+iterations per step from the shifted primal guess alone, 2 with the NLP point.)
 """
 
 from __future__ import annotations
@@ -25,7 +29,9 @@ from .horizon import Past, horizon_spec, start_at
 
 #: Re-solves use a fixed mesh unless the controller's options say otherwise.
 #: A re-solve still searching after a few hundred iterations would come too late for its period.
-RESOLVE_DEFAULTS = {"mesh.max_iterations": 0, "nlp.max_iterations": 300}
+#: Its plan is checked lightly (the flight itself is checked on the plant's integration).
+RESOLVE_DEFAULTS = {"mesh.max_iterations": 0, "nlp.max_iterations": 300, "verification.rtol": 1e-6,
+                    "verification.samples_per_interval": 2}
 #: Gauss-Legendre points averaging the plan's control over the first period.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
@@ -65,7 +71,7 @@ def shifted(plan: Solution, spec: Spec, meshes: list[PhaseMesh], t0: float, tf: 
             name=ph.name, t0=a, tf=b, time=times.tolist(), states={k: v.tolist() for k, v in s.items()},
             controls={k: v.tolist() for k, v in c.items()},
             mesh=DocMesh(breaks=(a + mesh.fractions * (b - a)).tolist(), points=list(mesh.points))))
-    return Solution(status=plan.status, phases=phases, parameters=dict(plan.parameters))
+    return Solution(status=plan.status, phases=phases, parameters=dict(plan.parameters), nlp=plan.nlp)
 
 
 def mesh_of(ps: PhaseSolution) -> PhaseMesh:
