@@ -26,6 +26,10 @@ from typing import Any
 
 log = logging.getLogger("costate.worker")
 
+# A solve log that cannot be created (its directory read-only or gone) may be a passing
+# condition: the worker retries this long before it fails jobs for it.
+LOG_GRACE_SECONDS = 5.0
+
 PROGRESS_FIELDS = ("stage", "mesh_max_iterations", "mesh_iteration", "nlp_iteration", "objective", "infeasibility",
                    "dual_infeasibility", "max_error", "points", "intervals")
 
@@ -337,6 +341,7 @@ class Worker:
         self.stopping_since: float | None = None
         self.terminated = False  # SIGTERM to this worker alone
         self.zygote: Zygote | None = None
+        self.log_trouble_since: float | None = None  # when solve logs began to fail, if they do
 
     # ----------------------------------------------------------- lifecycle
     def stopping(self) -> bool:
@@ -378,9 +383,10 @@ class Worker:
                         time.sleep(1.0)
                     try:
                         child = self.new_child()
+                        self.log_trouble_since = None
                     except LogUnavailable as err:
                         child = None
-                        self.fail_next_job(str(err))
+                        self.log_unavailable(str(err))
                         continue
                 try:
                     job = self.store.claim(self.owner, self.cfg.lease_seconds)
@@ -400,16 +406,21 @@ class Worker:
                 self.zygote.close()
             self.store.close()
 
-    def fail_next_job(self, why: str) -> None:
-        """No solve can start (its log cannot be created): the next queued job fails with that
-        cause instead of waiting on a worker that cannot run it; then a pause before trying again."""
+    def log_unavailable(self, why: str) -> None:
+        """No solve can start (its log cannot be created).  For ``LOG_GRACE_SECONDS`` the worker
+        only retries; after that the next queued job fails with this cause rather than wait on a
+        worker that cannot run it.  A pause before each retry."""
+        now = time.monotonic()
+        if self.log_trouble_since is None:
+            self.log_trouble_since = now
         log.error("%s", why)
-        try:
-            job = self.store.claim(self.owner, self.cfg.lease_seconds)
-            if job is not None:
-                self.store.finish(job["seq"], self.owner, "failed", error={"type": "log", "message": why})
-        except Exception:
-            log.exception("claim failed")
+        if now - self.log_trouble_since >= LOG_GRACE_SECONDS:
+            try:
+                job = self.store.claim(self.owner, self.cfg.lease_seconds)
+                if job is not None:
+                    self.store.finish(job["seq"], self.owner, "failed", error={"type": "log", "message": why})
+            except Exception:
+                log.exception("claim failed")
         time.sleep(self.cfg.poll_seconds)
 
     def idle(self) -> None:

@@ -207,7 +207,8 @@ def test_a_solve_log_that_cannot_be_created_fails_its_job_not_the_worker(make_se
         audit(c, ids + [after], finals)
         assert c.get("/ready").json()["status"] == "ready"
     # the first job had its solve process (and log) made before the directory went; the next ones
-    # fail with the log's problem as their cause; once the directory is back, jobs succeed again
+    # fail with the log's problem as their cause (after the worker's few seconds of retrying); once
+    # the directory is back, jobs succeed again
     assert [finals[j]["status"] for j in ids] == ["succeeded", "failed", "failed"], [finals[j]["error"] for j in ids]
     for j in ids[1:]:
         err = finals[j]["error"]
