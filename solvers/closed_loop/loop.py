@@ -16,6 +16,7 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
+import casadi as ca
 import numpy as np
 
 from problems import radau
@@ -113,6 +114,8 @@ class _Flight:
         self.failures: list[str] = []
         # Each phase's t0 and (planned) tf, for equations that use them.
         self.inputs: dict[int, list[bool]] = {}
+        self.aux: dict[int, list[bool]] = {}
+        self.auxiliary: set[str] = set()  # path constraints on controls that do not reach the plant
         self.t0: dict[int, float] = {}
         self.tf: dict[int, float] = {}
 
@@ -175,13 +178,27 @@ class _Flight:
         plan = getattr(self.controller, "plan", None)
         if plan is None:
             return
-        if p not in self.inputs:
-            self.inputs[p] = self.plant.inputs(p)
         names = self.model.phases[p].controls
         _, c = sample_phase(plan.phase(self.spec.phases[p].name), period.times)
-        for k, held in enumerate(self.inputs[p]):
+        for k, held in enumerate(self._inputs(p)):
             if not held and names[k] in c:
                 period.U[k] = c[names[k]]
+
+    def _inputs(self, p: int) -> list[bool]:
+        if p not in self.inputs:
+            self.inputs[p] = self.plant.inputs(p)
+        return self.inputs[p]
+
+    def _auxiliary(self, p: int) -> list[bool]:
+        """Per path constraint of phase ``p``: whether it involves a control that never reaches the
+        plant.  Such a constraint (the bunt's s >= |h - h_max1|) binds the plan's auxiliary
+        variables, not the flight: it is reported, not held against the flight."""
+        pm = self.model.phases[p]
+        x, u = ca.SX.sym("x", pm.nx), ca.SX.sym("u", pm.nu)
+        rest = [ca.SX.sym(n, pm.node.size1_in(i)) for i, n in ((2, "t"), (3, "t0"), (4, "tf"), (5, "S"), (6, "P"))]
+        g = pm.node(x, u, *rest)[1]
+        aux = [k for k, held in enumerate(self._inputs(p)) if not held]
+        return [any(ca.depends_on(g[r], u[k]) for k in aux) for r in range(g.shape[0])]
 
     def _plan_end(self) -> float:
         plan = getattr(self.controller, "plan", None) or self.open_loop
@@ -241,10 +258,15 @@ class _Flight:
             _, G, _ = pm.node.map(X.shape[1])(X, U, T[None, :], self.t0[phase], self.tf[phase], self.S, self.P)
             G = np.asarray(G)
             specs = list(self.spec.resolved_phase(phase).path.values())
+            if phase not in self.aux:
+                self.aux[phase] = self._auxiliary(phase)
             for r, name in enumerate(pm.path_names):
                 over = np.maximum(G[r] - b.g_hi[r], 0) + np.maximum(b.g_lo[r] - G[r], 0)
                 scale = (specs[r].scale if r < len(specs) else None) or magnitude(b.g_lo[r], b.g_hi[r])
-                out[f"{pm.name}.path.{name}"] = (float(over.max() / scale), float(over.max()))
+                key = f"{pm.name}.path.{name}"
+                out[key] = (float(over.max() / scale), float(over.max()))
+                if self.aux[phase][r]:
+                    self.auxiliary.add(key)
         return out
 
     # ---------------------------------------------------------------- document
@@ -272,8 +294,8 @@ class _Flight:
     def _document(self, message: str) -> Solution:
         phases = [self._phase_document(f) for f in self.flown if f.periods]
         violations = self._violations(phases)
-        worst = [(k, v) for k, v in violations.items() if v[0] > (TERMINAL_TOLERANCE if ".final." in k
-                                                                  else PATH_TOLERANCE)]
+        worst = [(k, v) for k, v in violations.items() if k not in self.auxiliary and
+                 v[0] > (TERMINAL_TOLERANCE if ".final." in k else PATH_TOLERANCE)]
         failed_steps = [s for s in self.steps if s["status"] not in SUCCESS]
         if not phases:
             status, message = "failed", message or "no period was flown"
@@ -310,6 +332,8 @@ class _Flight:
             "tracking": tracking,
             "violations": {k: v[1] for k, v in violations.items()},
             "relative_violations": {k: v[0] for k, v in violations.items()},
+            # Constraints on controls that never reach the plant (slacks): shown, not held against the flight.
+            "auxiliary_constraints": sorted(self.auxiliary),
             # Soft outputs of a linear MPC may be exceeded by design: reported, not held against the flight.
             "soft_output_violations": soft,
             "real_time_factor": self.loop.period / median if median > 0 else None,

@@ -57,13 +57,18 @@ def test_library_case_flies_to_the_end(name):
         assert sampled["controls"][c][0] == pytest.approx(v, abs=1e-9 * max(1, abs(v)))
         assert sampled["controls"][c][0] == pytest.approx(sampled["controls"][c][1], abs=1e-9 * max(1, abs(v)))
     # Its constraints: met, or the message names the item and the document holds its size.
-    worst = {k: v for k, v in cl["relative_violations"].items() if v > (1e-2 if ".final." in k else 1e-3)}
+    # (Constraints on controls that never reach the plant, the bunt's slack, are shown apart.)
+    assert set(cl["auxiliary_constraints"]) <= set(cl["violations"])
+    worst = {k: v for k, v in cl["relative_violations"].items()
+             if k not in cl["auxiliary_constraints"] and v > (1e-2 if ".final." in k else 1e-3)}
     if sol.status == "optimal":
         assert not worst
         assert all(s["status"] in ("optimal", "acceptable", "held") for s in steps)
     else:
         assert sol.status == "limit" and sol.message
         assert any(k in sol.message for k in worst) or "step" in sol.message
+    if name == "bunt-replan":
+        assert cl["auxiliary_constraints"] == ["bunt.path.slack_above", "bunt.path.slack_below"]
     # Plans, tracking, speed figures.
     assert 1 <= len(cl["plans"]) <= 200 and all(len(p["time"]) <= 60 for p in cl["plans"])
     assert set(cl["tracking"]) == set(ph.states)
