@@ -87,16 +87,24 @@ async function problems() {
   if (!r.ok) return;
   const sel = document.getElementById("problem");
   sel.innerHTML = (await r.json()).map(p => `<option value="${esc(p.name)}">${esc(p.name)}</option>`).join("");
+  const c = await fetch("/closed-loop-cases", {headers: headers()});
+  if (c.ok) {  // closed-loop cases: submitted as {"case": name}
+    sel.innerHTML += `<optgroup label="closed loop">` + (await c.json()).map(k =>
+      `<option value="case:${esc(k.name)}">${esc(k.name)}</option>`).join("") + `</optgroup>`;
+  }
   if ([...sel.options].some(o => o.value === "bunt")) sel.value = "bunt";
 }
 document.getElementById("submit").onsubmit = async (ev) => {
   ev.preventDefault();
   const r = await fetch("/jobs", {method: "POST", headers: {"Content-Type": "application/json", ...headers()},
-    body: JSON.stringify({problem: document.getElementById("problem").value})});
+    body: JSON.stringify(request(document.getElementById("problem").value))});
   if (r.status === 401) { needKey(); note("this service needs an API key"); return; }
   if (!r.ok) { note((await r.json()).detail || r.statusText); return; }
   note(""); refresh();
 };
+function request(value) {
+  return value.startsWith("case:") ? {case: value.slice(5)} : {problem: value};
+}
 function progress(j) {
   const p = j.progress || {};
   if (j.status === "running") {
@@ -117,8 +125,8 @@ function row(j) {
   if (done) links.push(`<a href="${esc(L.solution)}">solution</a>`, `<a href="${esc(L.solution)}?format=csv">csv</a>`);
   links.push(`<a href="${esc(L.events)}">events</a>`, `<a href="${esc(L.log)}">log</a>`);
   const obj = j.result ? j.result.objective : (j.progress || {}).objective;
-  return `<tr data-job="${esc(j.id)}" data-status="${esc(j.status)}"><td><code>${esc(j.id.slice(0, 12))}</code></td>
-    <td>${esc(j.problem)}</td><td class="status ${esc(j.status)}">${esc(j.status)}</td>
+  return `<tr data-job="${esc(j.id)}" data-status="${esc(j.status)}" data-kind="${esc(j.kind)}"><td><code>${esc(j.id.slice(0, 12))}</code></td>
+    <td>${esc(j.problem)}${j.kind === "closed-loop" ? " (closed loop)" : ""}</td><td class="status ${esc(j.status)}">${esc(j.status)}</td>
     <td class="num">${fmt(obj)}</td><td class="progress">${progress(j)}</td>
     <td>${esc((j.created_at || "").replace("T", " ").slice(0, 19))}</td><td>${links.join(" · ")}</td></tr>`;
 }

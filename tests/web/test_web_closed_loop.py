@@ -101,3 +101,30 @@ def test_running_loop_shows_the_steps_so_far(server, new_context):
         assert "running" in body and "shown: the open-loop plan" in body
         assert c.post(f"/jobs/{job_id}/cancel").status_code == 202
         assert wait_for(c, job_id, timeout=60)["status"] == "cancelled"
+
+
+def test_index_submits_a_closed_loop_case_and_marks_its_row(server, new_context):
+    from problems import library
+
+    ctx, _ = new_context()
+    page = ctx.new_page()
+    page.goto(server.url + "/")
+    page.wait_for_function("() => document.body.dataset.updated !== undefined", timeout=20000)
+    for name in library.closed_loop_cases():
+        page.locator(f"#problem option[value='case:{name}']").wait_for(state="attached", timeout=20000)
+    with server.client() as c:
+        before = {j["id"] for j in c.get("/jobs", params={"limit": 200}).json()["items"]}
+    page.select_option("#problem", "case:flight-level-gust")
+    page.get_by_role("button", name="Submit").click()
+    deadline, new = time.monotonic() + 240, []
+    while not new:
+        assert time.monotonic() < deadline, "the submitted case did not show up as a finished closed-loop row"
+        page.wait_for_timeout(500)
+        rows = page.locator("tr[data-kind='closed-loop'][data-status='succeeded']").evaluate_all(
+            "els => els.map(e => [e.dataset.job, e.innerText])")
+        new = [(j, text) for j, text in rows if j not in before]
+    job_id, text = new[0]
+    assert "flight-level-tracking (closed loop)" in text
+    with server.client() as c:
+        job = c.get(f"/jobs/{job_id}").json()
+    assert job["kind"] == "closed-loop" and job["closed_loop"]["controller"]["horizon"]["kind"] == "receding"
