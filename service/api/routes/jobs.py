@@ -38,7 +38,8 @@ def _job_or_404(rt: Runtime, job_id: str, who: str, **kw: Any) -> dict[str, Any]
 @router.post(
     "/jobs", status_code=202, response_model=Job, summary="Submit a job",
     description="A library problem by name (`problem`, with `parameters`) or a whole `spec`; `options` nested or "
-                "as dotted keys. Everything is validated before the job is accepted; the job is stored "
+                "as dotted keys; with `closed_loop`, a closed-loop job (or a closed-loop `case` by name, "
+                "GET /closed-loop-cases). Everything is validated before the job is accepted; the job is stored "
                 "(committed) before the response. With an `Idempotency-Key` header, the same key and body "
                 "return the same job; the same key with another body is refused (422).",
     responses={202: {"description": "Accepted: queued. `Location` names the job.",
@@ -234,7 +235,10 @@ def get_log(job_id: JobId, request: Request, who: str = Depends(tenant),
             description="Each event has a stored, increasing `id`; reconnect with `Last-Event-ID` (or "
                         "`last_event_id`) to resume after it. Event names: `state` (queued, running, succeeded, "
                         "failed, cancelled), `stage`, `nlp` (at most a few a second), `mesh` (the document of "
-                        "that mesh is at `links.live_solution`). The stream ends after the final state.",
+                        "that mesh is at `links.live_solution`). A closed-loop job's steps are `stage` events "
+                        "named `step k/N` with the step's `step` (from 0), `steps`, `t`, `status`, "
+                        "`solve_seconds`, `nlp_iterations`, `objective` and `max_violation`. The stream ends "
+                        "after the final state.",
             response_class=StreamingResponse,
             responses={200: {"content": {"text/event-stream": {"schema": SSE_EVENT, "example":
                              'id: 7\nevent: state\ndata: {"kind":"state","status":"succeeded",...}\n\n'}}},
