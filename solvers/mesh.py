@@ -12,12 +12,15 @@ collocation points, and its interpolant between them is no part of the
 solution; verification still reports them.)
 
 Refinement per interval with error ratio ``r = e / tol > 1``: when a bound or
-constraint is what fails, halve the interval (a junction); otherwise raise the
+constraint is what fails, halve the interval (a junction); otherwise, on a
+smooth interval (geometrically decaying Legendre coefficients), raise the
 degree by ``ceil(log_n r)`` when it stays within ``max_points`` and the
-interval's error did not stall on the previous degree increase; a smooth
-interval (geometrically decaying Legendre coefficients) past the degree limit
-is halved at the largest degree; anything else is split into
-``max(2, ceil((n+P)/min_points))`` intervals of ``min_points``.
+interval's error did not stall on the previous degree increase, or past the
+degree limit halve it at the largest degree; anything else (an interval that is
+not smooth: a higher degree does not help there, Liu, Hager & Rao) is split into
+``max(2, ceil((n+P)/min_points))`` intervals of ``min_points``.  (Raising the
+degree of non-smooth intervals too left F-8's relaxation at 2e-6 after 12
+refinements with tolerance 1e-6; splitting them meets it.)
 Neighbours whose errors are both far below tolerance are merged.
 """
 
@@ -208,7 +211,7 @@ def refine(mesh: PhaseMesh, errors: IntervalErrors, opts: MeshOptions, memo: Ref
             continue
         p = max(1, math.ceil(math.log(r) / math.log(max(n, 2))))
         stalled = (a, b) in memo.raised and r > 0.5 * memo.raised[(a, b)]
-        if n + p <= opts.max_points and not stalled:
+        if n + p <= opts.max_points and errors.smooth[k] and not stalled:
             new_fr.append(b)
             new_pts.append(n + p)
             raised[(a, b)] = r
