@@ -88,6 +88,13 @@ def median_rows(runs: list[list[dict]]) -> list[dict]:
     return out
 
 
+def verdict(rows: list[dict]) -> str:
+    met = [r["case"] for r in rows if r["ratio"] >= 10]
+    missed = [f"{r['case']} ({r['ratio']:.1f}x)" for r in rows if r["ratio"] < 10]
+    out = f"met by {', '.join(met)}" if met else "met by no case"
+    return out + (f"; **not met by {', '.join(missed)}**." if missed else ".")
+
+
 def update(path: Path, body: str) -> None:
     text = path.read_text() if path.exists() else "# Benchmarks\n"
     section = f"{SECTION}\n\n{body.strip()}\n"
@@ -120,12 +127,13 @@ def main() -> int:
                 "refined (what each step would cost without reuse); *first step*: step 0's re-solve (a new "
                 "transcription on the fixed mesh, or a new model when phases were dropped; for the linear MPC the "
                 "first QP); *warm step*: the median of the other steps' solves (OCP: the open-loop's final mesh, "
-                "no refinement, warm start from the previous plan shifted in time; linear MPC: the QP built once, "
+                "no refinement, IPOPT started from the previous plan's NLP point (primal and dual) with the plan "
+                "shifted in time as the guess; linear MPC: the QP built once, "
                 "warm-started from the shifted solution), steps that only held the last plan left out; "
                 "*real-time factor*: period / median warm step (> 1: faster than real time).\n\n"
                 f"{t}\n\n"
-                "Issue 10 asks for warm re-solves at least 10x faster than the first cold solve: the *cold / warm* "
-                "column.")
+                "Issue 10 asks for warm re-solves at least 10x faster than the first cold solve (*cold / warm*): "
+                + verdict(rows))
         update(Path(args.update), body)
     return 0
 
