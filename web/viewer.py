@@ -523,9 +523,11 @@ class Viewer:
         if f["tracking"]:
             lines.append("tracking error (rms, flown − open-loop plan): "
                          + " · ".join(f"{md(k)} {_fmt(v)}" for k, v in f["tracking"].items()))
-        if f["violations"]:
-            top = sorted(f["violations"].items(), key=lambda kv: -(kv[1] or 0))[:6]
-            lines.append("largest violations: " + " · ".join(f"{md(k)} {_fmt(v)}" for k, v in top))
+        violated = sorted(((k, v) for k, v in f["violations"].items() if v), key=lambda kv: -kv[1])
+        if violated:
+            lines.append("largest violations: " + " · ".join(f"{md(k)} {_fmt(v)}" for k, v in violated[:6]))
+        elif f["violations"]:
+            lines.append(f"no constraint violated on the flight ({len(f['violations'])} checked)")
         if f["unsolved_steps"]:
             step, status = f["first_unsolved"]
             lines.append(f"{f['unsolved_steps']} re-solves failed (the first at step {step}: {md(str(status))})")

@@ -47,7 +47,10 @@ def test_flown_path_open_loop_plan_and_plan_slider(server, flight, new_context):
     body = page.locator("body").inner_text()
     assert "closed loop (ocp)" in body and f"{STEPS} steps of 2 s" in body
     assert "real-time factor" in body and "median re-solve" in body
-    assert "tracking error" in body and "largest violations" in body
+    assert "tracking error" in body
+    violated = sorted((k for k, v in doc["closed_loop"]["violations"].items() if v),
+                      key=lambda k: -doc["closed_loop"]["violations"][k])
+    assert ("largest violations: " + violated[0] if violated else "no constraint violated on the flight") in body
     assert "plan of step 0 from t = 0" in body
 
     # The plan slider (the second slider: the first is the time) picks the last plan: its line and
