@@ -58,11 +58,12 @@ def prepare(body: Mapping[str, Any], *, max_spec_bytes: int, max_wall_time: floa
     Raises :class:`NotFound` for an unknown library problem, :class:`TooLarge` for an
     oversize spec and :class:`InvalidSpec` with every problem and its JSON path."""
     from problems import SpecError, library, validate
-    from problems.expressions import ExpressionError
     from problems.closed_loop import validate_closed_loop
+    from problems.expressions import ExpressionError
     from problems.options import Options, apply_dotted
     from problems.validate import constant_environment, format_path
 
+    asked_for = body
     body = expand_case(body)
     name, given_spec = body.get("problem"), body.get("spec")
     spec_errors: list[dict[str, str]] = []
@@ -128,7 +129,7 @@ def prepare(body: Mapping[str, Any], *, max_spec_bytes: int, max_wall_time: floa
     if loop is not None:
         options[CLOSED_LOOP] = loop
     return Prepared(problem=spec.name, source=source, spec=spec_doc, parameters=parameters, options=options,
-                    request_hash=request_hash(body))
+                    request_hash=request_hash(asked_for))
 
 
 def expand_case(body: Mapping[str, Any]) -> Mapping[str, Any]:

@@ -195,3 +195,17 @@ def test_wall_time_limit_ends_a_closed_loop(server):
         assert final["status"] == "failed" and final["error"]["type"] == "wall_time", final
         steps = [e["data"] for e in read_events(c, job["id"]) if "steps" in e["data"]]
         assert steps and steps[-1]["step"] + 1 < steps[-1]["steps"] == 2000
+
+
+@pytest.mark.solve
+def test_idempotent_replay_of_a_case_request(server):
+    with server.client() as c:
+        headers = {"Idempotency-Key": "closed-loop-case-replay"}
+        body = {"case": "flight-level-gust", "closed_loop": {"duration": 2.0}}
+        first = c.post("/jobs", json=body, headers=headers)
+        again = c.post("/jobs", json=body, headers=headers)
+        assert first.status_code == again.status_code == 202, again.text
+        assert again.json()["id"] == first.json()["id"] and again.headers["Idempotent-Replayed"] == "true"
+        other = c.post("/jobs", json={**body, "closed_loop": {"duration": 4.0}}, headers=headers)
+        assert paths(assert_problem(other, 422)) == ["header.idempotency-key"]
+        wait_for(c, first.json()["id"], timeout=120)
