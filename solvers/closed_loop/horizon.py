@@ -117,6 +117,8 @@ def start_at(spec: Spec, t: float, x: dict[str, float], tf: float | None, tf_gue
     elif isinstance(ph.time.tf, Range):
         lo = ph.time.tf.lower
         lo = earliest if lo is None else max(earliest, resolve_value(lo, env))
+        if ph.time.tf.upper is not None:
+            lo = min(lo, resolve_value(ph.time.tf.upper, env))
         time = ph.time.model_copy(update={"t0": t, "tf": ph.time.tf.model_copy(
             update={"lower": lo, "guess": max(tf_guess, lo)})})
     else:

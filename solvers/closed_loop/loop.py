@@ -42,6 +42,8 @@ TERMINAL_TOLERANCE = 1e-2
 #: Step statuses that count as solved ("held": the last plan flown on, as the horizon asked).
 SUCCESS = ("optimal", "acceptable", "held")
 PLAN_POINTS = 60
+#: A phase whose plan ends within this fraction of a period is ended there.
+PHASE_REMNANT = 0.05
 MAX_PLANS = 200
 
 
@@ -142,6 +144,10 @@ class _Flight:
                 break
             last_phase = p == len(self.spec.phases) - 1
             stop = end if last_phase else min(end, self.controller.phase_end())
+            if not last_phase and stop - t < PHASE_REMNANT * loop.period and self.flown[-1].periods:
+                # The plan ends this phase within a sliver of a period: switch now.
+                p, x = self._advance(p, t, x, past)
+                continue
             h = loop.period if stop - t >= 1.5 * loop.period else max(stop - t, 1e-3 * loop.period)
             measured = self.plant.measure(p, x)
             step = self.controller.step(t, measured, h)
@@ -165,13 +171,16 @@ class _Flight:
             t += h
             k += 1
             if not last_phase and t >= self.controller.phase_end() - 1e-9 * max(1.0, abs(t)):
-                past[self.spec.phases[p].name] = self._flown_past(self.flown[-1], p)
-                p += 1
-                self.t0[p], self.tf[p] = t, self.controller.phase_end()
-                self.controller.enter(p, past)
-                x = self._carry(p - 1, p, x)
-                self.flown.append(Flown(p))
+                p, x = self._advance(p, t, x, past)
         return self._document(message)
+
+    def _advance(self, p: int, t: float, x: np.ndarray, past: dict[str, Past]) -> tuple[int, np.ndarray]:
+        """End phase ``p`` at ``t``: the controller flies the next one from the plant's state."""
+        past[self.spec.phases[p].name] = self._flown_past(self.flown[-1], p)
+        self.controller.enter(p + 1, past)
+        self.t0[p + 1], self.tf[p + 1] = t, self.controller.phase_end()
+        self.flown.append(Flown(p + 1))
+        return p + 1, self._carry(p, p + 1, x)
 
     def _planned_controls(self, p: int, period: Period) -> None:
         """Controls that do not reach the plant (slacks) take the plan's values at the nodes."""
@@ -365,7 +374,8 @@ class _Flight:
                 if np.isfinite(b.xf_lo[j]) or np.isfinite(b.xf_hi[j]):
                     v = last.states[s][-1]
                     over = max(b.xf_lo[j] - v, v - b.xf_hi[j], 0.0)
-                    out[f"{pm.name}.final.{s}"] = (over / magnitude(b.x_lo[j], b.x_hi[j], v), over)
+                    typical = float(np.max(np.abs(self.open_loop.phases[-1].states[s])))
+                    out[f"{pm.name}.final.{s}"] = (over / magnitude(b.x_lo[j], b.x_hi[j], typical), over)
         return out
 
     def _tracking(self, phases: list[PhaseSolution]) -> dict[str, float]:

@@ -5,10 +5,14 @@ stretched over the new horizon (mesh refinement only when the controller's
 options ask for it), warm-started from the previous plan: the warm-start
 document holds the previous plan shifted in time (sampled at the new mesh's
 nodes; past its end, its last values), which sets the mesh and the horizon and
-is the primal guess, and the previous plan's own NLP point (primal and dual),
-which :func:`solvers.solve` starts IPOPT from when the structure and mesh match,
-as they do from the second step on.  (Measured on flight-level-gust: 10-11 IPOPT
-iterations per step from the shifted primal guess alone, 2 with the NLP point.)
+is the primal guess, and for a receding horizon the previous plan's own NLP
+point (primal and dual), which :func:`solvers.solve` starts IPOPT from when the
+structure and mesh match, as they do from the second step on.  (Measured on
+flight-level-gust: 10-11 IPOPT iterations a step from the shifted guess alone, 2
+from the NLP point.  A shrinking horizon maps the same mesh onto a shorter
+interval each step, so the old point is a distorted plan: on bunt-replan it took
+more iterations late in the flight than the shifted guess alone, 0.16 s against
+0.12 s a step, so it is not used there.)
 """
 
 from __future__ import annotations
@@ -57,9 +61,11 @@ def mean_control(ps: PhaseSolution, t: float, h: float) -> dict[str, float]:
     return {n: float(0.5 * np.dot(_GL_W, v)) for n, v in c.items()}
 
 
-def shifted(plan: Solution, spec: Spec, meshes: list[PhaseMesh], t0: float, tf: float) -> Solution:
+def shifted(plan: Solution, spec: Spec, meshes: list[PhaseMesh], t0: float, tf: float,
+            with_point: bool) -> Solution:
     """``plan`` on the meshes of ``spec``'s phases, the first over [t0, tf], the others over
-    their planned times: the warm start of the next re-solve."""
+    their planned times: the warm start of the next re-solve (with the plan's NLP point when
+    ``with_point``)."""
     phases = []
     for i, ph in enumerate(spec.phases):
         prev = plan.phase(ph.name)
@@ -71,7 +77,8 @@ def shifted(plan: Solution, spec: Spec, meshes: list[PhaseMesh], t0: float, tf: 
             name=ph.name, t0=a, tf=b, time=times.tolist(), states={k: v.tolist() for k, v in s.items()},
             controls={k: v.tolist() for k, v in c.items()},
             mesh=DocMesh(breaks=(a + mesh.fractions * (b - a)).tolist(), points=list(mesh.points))))
-    return Solution(status=plan.status, phases=phases, parameters=dict(plan.parameters), nlp=plan.nlp)
+    return Solution(status=plan.status, phases=phases, parameters=dict(plan.parameters),
+                    nlp=plan.nlp if with_point else None)
 
 
 def mesh_of(ps: PhaseSolution) -> PhaseMesh:
@@ -112,7 +119,7 @@ class OCPController:
                         f"less than min_length = {hz.min_length:g} s remains: the last plan is flown")
         rspec = start_at(self.base, t, x, tf_fixed, planned_tf, self.loop.period)
         tf = tf_fixed if tf_fixed is not None else max(planned_tf, t + h)
-        warm = shifted(self.plan, rspec, [self.meshes[p.name] for p in rspec.phases], t, tf)
+        warm = shifted(self.plan, rspec, [self.meshes[p.name] for p in rspec.phases], t, tf, tf_fixed is not None)
         started = time.perf_counter()
         sol = solve(rspec, self.parameters, self.options, warm_start=warm)
         seconds = time.perf_counter() - started

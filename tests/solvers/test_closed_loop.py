@@ -215,3 +215,29 @@ def test_plant_mismatch_changes_the_flight_but_not_the_plan():
     dv_more = mismatched.closed_loop["steps"][1]["measured"]["v"]
     assert dv_more == pytest.approx(1.2 * dv_same, rel=1e-6)
     assert math.isfinite(mismatched.objective)
+
+
+def test_a_two_phase_loop_flies_through_the_phase_switch(spec_file):
+    """Rest-to-rest transfer split at t = 1 into two linked phases (J* = 0.75, x(1) = 0.5): after
+    the switch the re-solve drops the flown phase, whose energy enters the objective as a number."""
+    from pathlib import Path
+
+    import yaml
+
+    doc = yaml.safe_load(Path(spec_file("two-phase-transfer")).read_text())
+    doc["phases"][0]["time"]["tf"] = 1.0
+    doc["phases"][1]["time"]["t0"] = 1.0
+    del doc["events"]
+    spec = validate(doc)
+    errors = []
+    for period in (0.1, 0.05):
+        sol = run_closed_loop(spec, validate_closed_loop({"period": period}, spec))
+        assert sol.status == "optimal", sol.message
+        first, second = sol.phases
+        assert (first.name, first.t0, first.tf, second.tf) == ("first", 0.0, 1.0, 2.0)
+        assert len(first.mesh.points) == len(second.mesh.points) == round(1 / period)
+        assert first.states["x"][-1] == pytest.approx(0.5, abs=2e-3)
+        assert second.states["x"][-1] == pytest.approx(1.0, abs=1e-3)
+        assert second.states["v"][-1] == pytest.approx(0.0, abs=1e-9)
+        errors.append(sol.objective - 0.75)
+    assert 0 < errors[1] < 0.5 * errors[0] < 1e-3  # the held control's cost, shrinking with the period
