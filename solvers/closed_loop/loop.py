@@ -373,7 +373,7 @@ class _Flight:
             for j, s in enumerate(pm.states):
                 if np.isfinite(b.xf_lo[j]) or np.isfinite(b.xf_hi[j]):
                     v = last.states[s][-1]
-                    over = max(b.xf_lo[j] - v, v - b.xf_hi[j], 0.0)
+                    over = float(max(b.xf_lo[j] - v, v - b.xf_hi[j], 0.0))
                     typical = float(np.max(np.abs(self.open_loop.phases[-1].states[s])))
                     out[f"{pm.name}.final.{s}"] = (over / magnitude(b.x_lo[j], b.x_hi[j], typical), over)
         return out

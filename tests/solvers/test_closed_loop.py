@@ -13,6 +13,7 @@ import scipy.linalg
 
 from problems import SpecError, library, validate
 from problems.closed_loop import validate_case, validate_closed_loop
+from problems.solution import Solution
 from solvers import run_closed_loop
 
 STEP_KEYS = {"step", "t", "measured", "control", "status", "solve_seconds", "nlp_iterations", "objective",
@@ -74,6 +75,9 @@ def test_library_case_flies_to_the_end(name):
     assert set(cl["tracking"]) == set(ph.states)
     assert cl["real_time_factor"] > 0
     assert cl["open_loop"]["status"] in ("optimal", "acceptable")
+    # The document round-trips through JSON as any solution does.
+    again = Solution.model_validate_json(sol.model_dump_json())
+    assert again.closed_loop["violations"] == cl["violations"] and again.phases == sol.phases
     # Progress: the open-loop stage first, then one event per step in order.
     assert events[0] == {"kind": "stage", "stage": "open-loop"}
     step_events = [e for e in events if e["kind"] == "step"]
