@@ -61,19 +61,26 @@ bearer = HTTPBearer(auto_error=False, description="An API key: `Authorization: B
 api_key = APIKeyHeader(name="X-API-Key", auto_error=False, description="An API key: `X-API-Key: KEY`.")
 
 
+_CHALLENGE = {"WWW-Authenticate": 'Bearer realm="costate"'}
+
+
+def _presented(creds: HTTPAuthorizationCredentials | None, key: str | None, what: str) -> str:
+    presented = creds.credentials if creds is not None else key
+    if not presented:
+        raise Unauthorized(f"{what} is required: 'Authorization: Bearer KEY' or 'X-API-Key: KEY'",
+                           headers=dict(_CHALLENGE))
+    return presented
+
+
 def tenant(request: Request, creds: HTTPAuthorizationCredentials | None = Security(bearer),
            key: str | None = Security(api_key)) -> str:
     """The caller's tenant ('' when the service runs without keys)."""
     rt = runtime(request)
     if not rt.keys:
         return ""
-    presented = creds.credentials if creds is not None else key
-    if not presented:
-        raise Unauthorized("an API key is required: 'Authorization: Bearer KEY' or 'X-API-Key: KEY'",
-                           headers={"WWW-Authenticate": 'Bearer realm="costate"'})
-    found = match_key(rt.keys, presented)
+    found = match_key(rt.keys, _presented(creds, key, "an API key"))
     if found is None:
-        raise Unauthorized("unknown API key", headers={"WWW-Authenticate": 'Bearer realm="costate"'})
+        raise Unauthorized("unknown API key", headers=dict(_CHALLENGE))
     return found
 
 
@@ -88,16 +95,13 @@ def admin(request: Request, creds: HTTPAuthorizationCredentials | None = Securit
     rt = runtime(request)
     if rt.settings.metrics_open:
         return ""
-    presented = creds.credentials if creds is not None else key
-    if not presented:
-        raise Unauthorized("an admin key is required: 'Authorization: Bearer KEY' or 'X-API-Key: KEY'",
-                           headers={"WWW-Authenticate": 'Bearer realm="costate"'})
+    presented = _presented(creds, key, "an admin key")
     found = match_key(rt.admin_keys, presented)
     if found is None:
         if match_key(rt.keys, presented) is not None:
             raise Forbidden("this route is for operators: it needs an admin key (COSTATE_ADMIN_KEYS), not a "
                             "tenant's API key")
-        raise Unauthorized("unknown API key", headers={"WWW-Authenticate": 'Bearer realm="costate"'})
+        raise Unauthorized("unknown API key", headers=dict(_CHALLENGE))
     return found
 
 

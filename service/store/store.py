@@ -226,9 +226,12 @@ class Store:
 
     def list_jobs(self, tenant: str, *, status: list[str] | None = None, problem: str | None = None,
                   created_after: float | None = None, created_before: float | None = None,
-                  before_seq: int | None = None, limit: int = 50) -> tuple[list[dict[str, Any]], int | None]:
-        """Newest first; returns the page and the cursor (a seq) of the next page, if any."""
-        q = select(*_SUMMARY).where(jobs.c.tenant == tenant, jobs.c.source != "sweep")  # not sweeps' units
+                  before_seq: int | None = None, limit: int = 50,
+                  sweep_units: bool = False) -> tuple[list[dict[str, Any]], int | None]:
+        """Newest first; returns the page and the cursor (a seq) of the next page, if any.  Jobs, or
+        with ``sweep_units`` the sweeps' units of work (which are never listed as jobs)."""
+        units = jobs.c.source == "sweep"
+        q = select(*_SUMMARY).where(jobs.c.tenant == tenant, units if sweep_units else ~units)
         if status:
             q = q.where(jobs.c.status.in_(status))
         if problem:

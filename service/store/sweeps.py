@@ -75,34 +75,28 @@ def get_sweep(store: Store, sweep_id: str, tenant: str | None) -> dict[str, Any]
 
 def list_sweeps(store: Store, tenant: str, *, status: Sequence[str] | None = None, problem: str | None = None,
                 before_unit_seq: int | None = None, limit: int = 50) -> tuple[list[dict[str, Any]], int | None]:
-    """A tenant's sweeps, newest first, each with ``unit`` (its unit of work) and ``counts`` (members
-    by state; not the members themselves).  Returns the page and the cursor of the next page (the
-    last sweep's unit seq), if any.  A sweep's state is its unit's."""
-    q = select(sweeps).join(jobs, jobs.c.seq == sweeps.c.unit_seq).where(sweeps.c.tenant == tenant)
-    if status:
-        q = q.where(jobs.c.status.in_(list(status)))
-    if problem:
-        q = q.where(sweeps.c.problem == problem)
-    if before_unit_seq is not None:
-        q = q.where(sweeps.c.unit_seq < before_unit_seq)
-    q = q.order_by(sweeps.c.unit_seq.desc()).limit(limit + 1)
+    """A tenant's sweeps, newest first (a page of their units of work, whose state is the sweep's),
+    each with ``unit`` and ``counts`` (members by state; not the members themselves).  Returns the
+    page and the cursor of the next page (a unit's seq), if any."""
+    units, nxt = store.list_jobs(tenant, status=list(status) if status else None, problem=problem,
+                                 before_seq=before_unit_seq, limit=limit, sweep_units=True)
+    if not units:
+        return [], nxt
     with store.read() as conn:
-        page = [_sweep_row(r) for r in conn.execute(q)]
-        more = len(page) > limit
-        page = page[:limit]
-        units: dict[int, dict[str, Any]] = {}
-        counts: dict[str, dict[str, int]] = {s["id"]: {} for s in page}
-        if page:
-            units = {r.seq: _row(r) for r in conn.execute(
-                select(*_SUMMARY).where(jobs.c.seq.in_([s["unit_seq"] for s in page])))}
-            for sweep_id, state, n in conn.execute(
-                    select(jobs.c.sweep_id, jobs.c.status, func.count())
-                    .where(jobs.c.sweep_id.in_(list(counts)), jobs.c.sweep_index.is_not(None))
-                    .group_by(jobs.c.sweep_id, jobs.c.status)):
-                counts[sweep_id][state] = int(n)
-    for s in page:
-        s["unit"], s["counts"] = units[s["unit_seq"]], counts[s["id"]]
-    return page, (page[-1]["unit_seq"] if more and page else None)
+        found = {r.unit_seq: _sweep_row(r) for r in conn.execute(
+            select(sweeps).where(sweeps.c.unit_seq.in_([u["seq"] for u in units])))}
+        counts: dict[str, dict[str, int]] = {s["id"]: {} for s in found.values()}
+        for sweep_id, state, n in conn.execute(
+                select(jobs.c.sweep_id, jobs.c.status, func.count())
+                .where(jobs.c.sweep_id.in_(list(counts)), jobs.c.sweep_index.is_not(None))
+                .group_by(jobs.c.sweep_id, jobs.c.status)):
+            counts[sweep_id][state] = int(n)
+    page = []
+    for u in units:
+        sweep = found[u["seq"]]  # written with its unit, in one transaction
+        sweep["unit"], sweep["counts"] = u, counts[sweep["id"]]
+        page.append(sweep)
+    return page, nxt
 
 
 def member_etags(store: Store, seqs: Sequence[int]) -> dict[int, str]:
