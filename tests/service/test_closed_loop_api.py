@@ -129,6 +129,40 @@ def test_short_closed_loop_of_a_case_runs_to_succeeded(server):
         wait_for(c, plain["id"], timeout=120)
 
 
+def _fly_in_process(body: dict) -> dict:
+    """The same request flown in this process: the case as the library gives it."""
+    from problems import library
+    from problems.closed_loop import validate_closed_loop
+    from solvers.closed_loop import run_closed_loop
+
+    case = library.closed_loop_case(body["case"])
+    loop = {**case["closed_loop"], **body.get("closed_loop", {})}
+    spec = library.get(case["problem"])
+    return run_closed_loop(spec, validate_closed_loop(loop, spec), parameters=case.get("parameters") or None,
+                           options=case.get("options") or None).model_dump(mode="json")
+
+
+@pytest.mark.solve
+@pytest.mark.parametrize("body", [{"case": "bunt-replan"}, {"case": "attitude-mpc"}, SHORT],
+                         ids=["bunt-replan", "attitude-mpc", "flight-level-gust-4s"])
+def test_each_case_over_http_flies_as_in_process(server, body):
+    with server.client() as c:
+        job = c.post("/jobs", json=body).json()
+        final = wait_for(c, job["id"], timeout=300)
+        assert final["status"] == "succeeded", final
+        doc = c.get(f"/jobs/{job['id']}/solution").json()
+    here = _fly_in_process(body)
+    assert doc["status"] == here["status"] == final["result"]["status"]
+    steps, mine = doc["closed_loop"]["steps"], here["closed_loop"]["steps"]
+    assert [(s["step"], s["status"]) for s in steps] == [(s["step"], s["status"]) for s in mine]
+    assert [s["t"] for s in steps] == pytest.approx([s["t"] for s in mine])
+    assert [p["name"] for p in doc["phases"]] == [p["name"] for p in here["phases"]]
+    for a, b in zip(doc["phases"], here["phases"]):
+        assert a["time"] == pytest.approx(b["time"])
+        for name, values in a["states"].items():
+            assert values == pytest.approx(b["states"][name], rel=1e-6, abs=1e-8), name
+
+
 @pytest.mark.solve
 def test_cancel_stops_a_running_closed_loop(server):
     with server.client() as c:
