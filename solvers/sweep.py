@@ -1,8 +1,9 @@
 """Families of solves of one spec: parameter sweeps by continuation.
 
 Members are solved in an order that lets each start from a solved neighbour
-(its final mesh and trajectory) and reuse the built NLP, which shares
-derivatives with every member since parameters are NLP parameters:
+(its final mesh and its NLP point, primal and dual: ``warm_start``) and reuse
+the built NLP, which shares derivatives with every member since parameters are
+NLP parameters:
 
 1. the member nearest the spec's default parameters is solved from the spec's
    own guess;
@@ -10,16 +11,28 @@ derivatives with every member since parameters are NLP parameters:
    from that nearest solved member (a spanning tree grown outward);
 3. the tree's leaves (the far ends of the sweep) are also solved from the spec's
    own guess: where the optimum's structure changes along the sweep, a
-   continuation cannot jump there (the bunt at W = 0 has a short cruise);
-4. whenever a member improves, its neighbours are warm-started from it and
-   kept when better, until nothing improves.
+   continuation cannot jump there (the bunt at W = 0 has a short cruise).
+   These solves depend on nothing, so they run beside the tree;
+4. when a leaf's own solve beats its continuation, and whenever a member improves
+   later, its neighbours are warm-started from it and kept when better, until
+   nothing improves.
 
-Every member's kept solution records in ``sweep`` how it was found.
+With ``processes`` > 1 the solves that do not wait on each other (the leaves'
+solves, the tree's branches, the neighbours of an improvement) run at the same
+time in forked worker processes; which member seeds which, and so what is kept,
+is the same as with one process (ties in time aside).  Solutions cross between
+processes as JSON documents.  Every member's kept solution records in ``sweep``
+how it was found.
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
+import queue
+import threading
 import time
+from collections import deque
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -66,25 +79,60 @@ def better(spec: Spec, a: Solution, b: Solution | None) -> bool:
     return sign * (b.objective - a.objective) > IMPROVES * max(1.0, abs(b.objective))
 
 
+def processes(requested: int) -> int:
+    """Processes for a sweep: ``requested`` (0 = min(2, cores)); 1 inside a daemonic process (a Dask
+    worker), which may not have children."""
+    if mp.current_process().daemon:
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, requested or min(2, cores))
+
+
+def _tree_leaves(X: np.ndarray, start: int) -> list[int]:
+    """The leaves of the spanning tree that step 2 grows when every solve succeeds."""
+    n = len(X)
+    done, parent = [start], {start: None}
+    while len(done) < n:
+        _, j, k = min((float(np.linalg.norm(X[j] - X[k])), j, k) for j in range(n) if j not in parent
+                      for k in done)
+        parent[j] = k
+        done.append(j)
+    parents = set(parent.values())
+    return [i for i in range(n) if i != start and i not in parents]
+
+
 def solve_sweep(spec: Spec, points: Sequence[Mapping[str, float]],
                 options: Options | Mapping[str, Any] | None = None,
                 progress: Callable[[int, dict[str, Any]], None] | None = None,
                 on_member: Callable[[int, Solution], None] | None = None,
-                should_stop: Callable[[], bool] = lambda: False) -> list[Solution | None]:
+                should_stop: Callable[[], bool] = lambda: False, processes: int = 1) -> list[Solution | None]:
     """Solve ``spec`` at every parameter point; ``on_member(i, solution)`` whenever member i's
-    kept solution changes (first result or an improvement)."""
+    kept solution changes (first result or an improvement); ``processes`` solves at a time."""
     n = len(points)
     X = normalised(spec, points)
     adj = neighbours(X)
     best: list[Solution | None] = [None] * n
-    parent: list[int | None] = [None] * n
+    if n == 0:
+        return best
+    start = int(np.argmin(np.linalg.norm(X, axis=1)))
+    leaves = _tree_leaves(X, start)
+    runner: _Serial | _Pool = _Serial(spec, points, options, progress) if processes <= 1 or n == 1 \
+        else _Pool(spec, points, options, progress, min(processes, n))
 
-    def attempt(i: int, seed: int | None, how: str) -> bool:
-        report: Progress = (lambda e, i=i: progress(i, e)) if progress else (lambda e: None)
-        t0 = time.perf_counter()
-        sol = solve(spec, parameters=dict(points[i]), options=options, progress=report,
-                    warm_start=best[seed] if seed is not None and best[seed] is not None else None)
-        sol.sweep = {"member": i, "found_by": how, "seconds": time.perf_counter() - t0}
+    tree_assigned: set[int] = set()
+    tree_done: set[int] = set()
+    from_tree: dict[int, Solution] = {}
+    from_leaf: dict[int, Solution] = {}
+    leaf_todo = deque(leaves)
+    improved: deque[int] = deque()
+    in_flight: dict[int, tuple[int, str, str]] = {}  # task -> (member, kind, how)
+    propagating = False
+    task_ids = iter(range(1 << 30))
+
+    def keep(i: int, sol: Solution) -> bool:
         if better(spec, sol, best[i]):
             best[i] = sol
             if on_member:
@@ -92,29 +140,162 @@ def solve_sweep(spec: Spec, points: Sequence[Mapping[str, float]],
             return True
         return False
 
-    # 1-2: a spanning tree grown from the member nearest the defaults.
-    start = int(np.argmin(np.linalg.norm(X, axis=1))) if n else 0
-    solved: list[int] = []
-    for step in range(n):
-        if should_stop():
-            return best
-        if step == 0:
-            i, seed = start, None
-        else:
-            rest = [j for j in range(n) if best[j] is None and j not in solved]
-            pairs = [(float(np.linalg.norm(X[j] - X[k])), j, k) for j in rest for k in solved
-                     if best[k] is not None and best[k].solved] or [(0.0, j, None) for j in rest]
-            _, i, seed = min(pairs, key=lambda p: (p[0], p[1]))
-        parent[i] = seed
-        attempt(i, seed, "spec guess" if seed is None else f"continuation from member {seed}")
-        solved.append(i)
-    # 3: the leaves, from the spec's own guess.
-    leaves = [i for i in range(n) if parent[i] is not None and i not in parent]
-    improved = [i for i in leaves if not should_stop() and attempt(i, None, "spec guess (sweep end)")]
-    # 4: propagate improvements to neighbours.
-    while improved and not should_stop():
-        i = improved.pop(0)
-        for j in adj[i]:
-            if attempt(j, i, f"improved by continuation from member {i}"):
-                improved.append(j)
-    return best
+    def next_task() -> tuple[int, int | None, str, str] | None:
+        """(member, seed, how, kind) of the next solve that can start now, if any."""
+        if not propagating:
+            if start not in tree_assigned:
+                return start, None, "spec guess", "tree"
+            rest = [j for j in range(n) if j not in tree_assigned]
+            seeds = [k for k in tree_done if best[k] is not None and best[k].solved]
+            if rest and seeds:
+                _, j, k = min((float(np.linalg.norm(X[j] - X[k])), j, k) for j in rest for k in seeds)
+                return j, k, f"continuation from member {k}", "tree"
+            if rest and not any(kind == "tree" for _, kind, _ in in_flight.values()):
+                return min(rest), None, "spec guess", "tree"  # nothing solved to continue from
+            if leaf_todo:
+                return leaf_todo.popleft(), None, "spec guess (sweep end)", "leaf"
+            return None
+        while improved:
+            i = improved[0]
+            pending = [j for j in adj[i] if (j, i) not in offered]
+            if pending:
+                offered.add((pending[0], i))
+                return pending[0], i, f"improved by continuation from member {i}", "improve"
+            improved.popleft()
+        return None
+
+    offered: set[tuple[int, int]] = set()
+    try:
+        while True:
+            if should_stop():
+                return best
+            task = next_task() if len(in_flight) < runner.slots else None
+            if task is not None:
+                i, seed, how, kind = task
+                if kind == "tree":
+                    tree_assigned.add(i)
+                tid = next(task_ids)
+                in_flight[tid] = (i, kind, how)
+                runner.submit(tid, i, best[seed] if seed is not None else None)
+                continue
+            if not in_flight:
+                if propagating or should_stop():
+                    return best
+                # 4: the leaves whose own solve beat their continuation start the propagation.
+                propagating = True
+                improved.extend(i for i in leaves if i in from_leaf
+                                and better(spec, from_leaf[i], from_tree.get(i)))
+                continue
+            tid, sol, seconds = runner.wait()
+            i, kind, how = in_flight.pop(tid)
+            sol.sweep = {"member": i, "found_by": how, "seconds": seconds}
+            if kind == "tree":
+                tree_done.add(i)
+                from_tree[i] = sol
+            elif kind == "leaf":
+                from_leaf[i] = sol
+            if keep(i, sol) and kind == "improve":
+                improved.append(i)
+                offered.difference_update((j, i) for j in adj[i])  # offer its new best again
+    finally:
+        runner.close()
+
+
+# ----------------------------------------------------------------- executing
+class _Serial:
+    """Solves in this process, one at a time."""
+
+    slots = 1
+
+    def __init__(self, spec: Spec, points: Sequence[Mapping[str, float]], options: Any,
+                 progress: Callable[[int, dict[str, Any]], None] | None):
+        self.spec, self.points, self.options, self.progress = spec, points, options, progress
+        self.todo: deque[tuple[int, int, Solution | None]] = deque()
+
+    def submit(self, tid: int, i: int, seed: Solution | None) -> None:
+        self.todo.append((tid, i, seed))
+
+    def wait(self) -> tuple[int, Solution, float]:
+        tid, i, seed = self.todo.popleft()
+        report: Progress = (lambda e, i=i: self.progress(i, e)) if self.progress else (lambda e: None)
+        t0 = time.perf_counter()
+        sol = solve(self.spec, parameters=dict(self.points[i]), options=self.options, progress=report,
+                    warm_start=seed)
+        return tid, sol, time.perf_counter() - t0
+
+    def close(self) -> None:
+        pass
+
+
+#: What a forked worker needs of its sweep (inherited through fork, never sent).
+_CHILD: dict[str, Any] = {}
+
+
+def _child_init(parent: int) -> None:
+    def watch() -> None:  # a worker outlives no sweep
+        while True:
+            if os.getppid() != parent:
+                os._exit(70)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _child_solve(tid: int, i: int, seed: str | None) -> tuple[int, str, float]:
+    c = _CHILD
+    events = c["events"]
+    report: Progress = (lambda e: events.put((i, e))) if c["progress"] else (lambda e: None)
+    t0 = time.perf_counter()
+    sol = solve(c["spec"], parameters=dict(c["points"][i]), options=c["options"], progress=report,
+                warm_start=Solution.model_validate_json(seed) if seed is not None else None)
+    return tid, sol.model_dump_json(), time.perf_counter() - t0
+
+
+class _Pool:
+    """Solves in forked worker processes, each keeping its own cache of built NLPs.  Progress events
+    come back through a queue and, like the results, are reported from this process's calling
+    thread (so the callbacks never run concurrently)."""
+
+    def __init__(self, spec: Spec, points: Sequence[Mapping[str, float]], options: Any,
+                 progress: Callable[[int, dict[str, Any]], None] | None, n: int):
+        ctx = mp.get_context("fork")
+        self.slots = n
+        self.events: Any = ctx.Queue()
+        self.done: queue.Queue[tuple[int, str, float] | BaseException] = queue.Queue()
+        _CHILD.update(spec=spec, points=list(points), options=options, progress=progress is not None,
+                      events=self.events)
+        self.pool = ctx.Pool(n, initializer=_child_init, initargs=(os.getpid(),))
+        self.progress = progress
+
+    def _relay(self) -> None:
+        while True:
+            try:
+                item = self.events.get_nowait()
+            except queue.Empty:
+                return
+            if self.progress:
+                self.progress(*item)
+
+    def submit(self, tid: int, i: int, seed: Solution | None) -> None:
+        self.pool.apply_async(_child_solve, (tid, i, seed.model_dump_json() if seed is not None else None),
+                              callback=self.done.put, error_callback=self.done.put)
+
+    def wait(self) -> tuple[int, Solution, float]:
+        while True:
+            self._relay()
+            try:
+                item = self.done.get(timeout=0.02)
+                break
+            except queue.Empty:
+                continue
+        time.sleep(0.01)  # the member's last events, sent before its result, may still be in the queue
+        self._relay()
+        if isinstance(item, BaseException):
+            raise item
+        tid, text, seconds = item
+        return tid, Solution.model_validate_json(text), seconds
+
+    def close(self) -> None:
+        self.pool.terminate()
+        self.pool.join()
+        _CHILD.clear()

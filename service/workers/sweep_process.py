@@ -2,7 +2,9 @@
 
 The job line carries ``"sweep": {"points": [...], "options": {...}}`` (each point is a member's
 full parameter set; the options are the members').  :func:`solvers.sweep.solve_sweep` solves the
-members by continuation; messages to the worker, besides the usual ones:
+members by continuation, the independent ones at the same time in forked children of this process
+(they are in its process group, so cancelling the unit ends them too); messages to the worker,
+besides the usual ones:
 
 * the solver's progress events with ``"member": i`` added;
 * ``{"kind": "member_result", "member": i, "solution": {...}}`` whenever member i's kept solution
@@ -30,7 +32,7 @@ class SweepOutcome:
 
 def run_sweep(job: dict[str, Any], channel: Any) -> SweepOutcome:
     from problems import validate
-    from solvers.sweep import solve_sweep
+    from solvers.sweep import processes, solve_sweep
 
     spec = validate(job["spec"])
     sweep = job["sweep"]
@@ -48,8 +50,9 @@ def run_sweep(job: dict[str, Any], channel: Any) -> SweepOutcome:
         except BrokenPipeError:
             os._exit(70)
 
+    # Independent members' solves run in two forked processes (one inside a daemonic Dask worker).
     members = solve_sweep(spec, points, options=sweep.get("options") or None, progress=progress,
-                          on_member=on_member)
+                          on_member=on_member, processes=processes(0))
     solved = [m for m in members if m is not None and m.solved]
     status = "optimal" if len(solved) == len(points) else ("failed" if not solved else "acceptable")
     return SweepOutcome({"status": status, "objective": None, "members": len(points),
