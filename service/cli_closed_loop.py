@@ -45,9 +45,11 @@ def summary(solution: Any) -> str:
         lines.append(f"objective   flown {solution.objective:.6g}, open-loop plan {cl['open_loop']['objective']:.6g}")
     if cl.get("tracking"):
         lines.append("tracking    " + ", ".join(f"{k} {v:.3g}" for k, v in cl["tracking"].items()) + " (rms)")
+    aux = set(cl.get("auxiliary_constraints", []))
     worst = {k: v for k, v in cl.get("violations", {}).items() if v > 0}
     if worst:
-        lines.append("violations  " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()))
+        lines.append("violations  " + ", ".join(f"{k} {v:.3g}" + (" (on a slack control, not the flight's)"
+                                                                  if k in aux else "") for k, v in worst.items()))
     return "\n".join(line for line in lines if line)
 
 

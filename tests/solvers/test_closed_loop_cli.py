@@ -1,0 +1,31 @@
+"""``costate closed-loop``: a library case flown from the command line, bad input rejected."""
+
+from __future__ import annotations
+
+import json
+
+from problems.solution import Solution
+from service.cli import main
+
+
+def test_closed_loop_command_writes_the_document(tmp_path, capsys):
+    out = tmp_path / "flight.json"
+    assert main(["closed-loop", "attitude-mpc", "--json", str(out), "--quiet"]) == 0
+    sol = Solution.model_validate(json.loads(out.read_text()))
+    assert sol.status == "optimal" and sol.closed_loop["controller"] == "linear-mpc"
+    assert len(sol.closed_loop["steps"]) == 50
+    printed = capsys.readouterr().out
+    assert "status      optimal" in printed and "real-time factor" in printed
+
+
+def test_closed_loop_command_rejects_bad_input(tmp_path, capsys):
+    assert main(["closed-loop", "no-such-case", "--quiet"]) == 2
+    assert "neither a closed-loop case" in capsys.readouterr().err
+    assert main(["closed-loop", "bunt-replan", "--set", "WW=1", "--quiet"]) == 2
+    assert "parameters.WW: unknown parameter (did you mean 'W'?)" in capsys.readouterr().err
+    case = tmp_path / "case.yaml"
+    case.write_text("problem: flight-level-tracking\nclosed_loop:\n  period: 1\n"
+                    "  plant: {disturbance: {gamma: '0.1*gama'}}\n")
+    assert main(["closed-loop", str(case), "--quiet"]) == 2
+    assert ("closed_loop.plant.disturbance.gamma: unknown name 'gama' at column 5 (did you mean 'gamma'?)"
+            in capsys.readouterr().err)
