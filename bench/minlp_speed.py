@@ -1,6 +1,7 @@
-"""Mixed-integer speed (issue 4): F-8's switching-time stage, the default search, a naive multi-start.
+"""Mixed-integer speed (issue 4): F-8's switching-time stage, the default search serial and parallel,
+a naive multi-start, and strategy bonmin on four problems.
 
-    python bench/minlp_speed.py [--naive-starts 128]
+    python bench/minlp_speed.py [--naive-starts 128] [--no-write]
 
 Prints a markdown table and writes it to the ``## Mixed-integer`` section of BENCHMARKS.md.
 Each measurement runs in a fresh process (cold: imports, model and NLP builds included) unless
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -44,9 +46,26 @@ import time
 from problems import library
 from solvers import solve
 t = time.perf_counter()
-sol = solve(library.get("f8"))
+sol = solve(library.get("f8"), options=OPTIONS)
 print("RESULT", json.dumps({"seconds": time.perf_counter() - t, "objective": sol.objective,
-      "solves": len(sol.minlp["candidates"]), "switches": sol.discrete["u"].switching_times}))
+      "solves": len(sol.minlp["candidates"]), "switches": sol.discrete["u"].switching_times,
+      "optima": sol.minlp["local_optima"]}))
+""",
+    "bonmin": """
+import time
+import yaml
+from problems import library
+from problems.validate import validate
+from solvers import solve
+name = NAME
+spec = validate(yaml.safe_load(open(name))) if name.endswith(".yaml") else library.get(name)
+t = time.perf_counter()
+sol = solve(spec, options={"minlp.strategy": "bonmin", **OPTIONS})
+b = sol.minlp.get("bonmin", {}) if sol.minlp else {}
+print("RESULT", json.dumps({"seconds": time.perf_counter() - t, "objective": sol.objective,
+      "status": sol.status, "bonmin": b, "relaxed": sol.minlp.get("relaxed_objective") if sol.minlp else None,
+      "switches": sum(d.switches for d in sol.discrete.values()),
+      "error": sol.verification.resimulated_terminal_error}))
 """,
     "naive": """
 import time
@@ -71,13 +90,33 @@ print("RESULT", json.dumps({"seconds": time.perf_counter() - t, "objective": bes
 }
 
 
-def run(name: str, starts: int) -> dict:
-    code = "import json\n" + CASES[name].replace("STARTS", str(starts))
+def run(case: str, **subs: str) -> dict:
+    """One case in a fresh process; ``subs`` replace upper-case placeholders in its code."""
+    code = "import json\n" + CASES[case]
+    for key, value in subs.items():
+        code = code.replace(key.upper(), value)
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=1800)
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):
             return json.loads(line[7:])
-    raise RuntimeError(f"{name} failed:\n{proc.stderr[-2000:]}")
+    raise RuntimeError(f"{case} failed:\n{proc.stderr[-2000:]}")
+
+
+#: Problems for strategy bonmin (tests/specs/ for the two that are not in the library), the
+#: published optimum each should reach, and the grid.
+FIXED = {"minlp.bonmin_grid": "fixed", "minlp.bonmin_intervals": 20}
+FREE = {"minlp.bonmin_grid": "free", "minlp.bonmin_intervals": 8}
+BONMIN_CASES = [("rocket car", "tests/specs/rocket-car.yaml", 2.0, FIXED),
+                ("moon lander, on/off engine", "tests/specs/moon-lander-discrete.yaml", 8.246211251235321, FIXED),
+                ("moon lander, on/off engine", "tests/specs/moon-lander-discrete.yaml", 8.246211251235321, FREE),
+                ("Lotka-Volterra fishing", "lotka-volterra", 1.34408, FIXED),
+                ("Lotka-Volterra fishing", "lotka-volterra", 1.34408, FREE),
+                ("F-8", "f8", 3.78152, FIXED),
+                ("F-8", "f8", 3.78152, FREE)]
+
+
+def _f(v: float | None, fmt: str = ".7f") -> str:
+    return "-" if v is None else format(v, fmt)
 
 
 def main() -> None:
@@ -86,29 +125,55 @@ def main() -> None:
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     t0 = time.time()
-    sto, default, naive = run("sto", 0), run("default", 0), run("naive", args.naive_starts)
+    load0 = os.getloadavg()
+    sto = run("sto")
+    serial = run("default", options=repr({"minlp.parallel": 1}))
+    two = run("default", options=repr({"minlp.parallel": 2}))
+    naive = run("naive", starts=str(args.naive_starts))
+    bonmin = [(label, ref, grid, run("bonmin", name=repr(path), options=repr(grid)))
+              for label, path, ref, grid in BONMIN_CASES]
     import casadi
 
-    load = " ".join(f"{x:.2f}" for x in __import__("os").getloadavg())
+    load = " ".join(f"{x:.2f}" for x in load0) + " at the start, " + \
+        " ".join(f"{x:.2f}" for x in os.getloadavg()) + " at the end"
+    same = serial["objective"] == two["objective"] and serial["optima"] == two["optima"]
     lines = [
         "## Mixed-integer", "",
         f"Measured by `python bench/minlp_speed.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(t0))}: "
-        f"{platform.processor() or platform.machine()}, {__import__('os').cpu_count()} cores, Python "
-        f"{platform.python_version()}, casadi {casadi.__version__}, load average {load} (a shared machine: "
-        "compare within the table). Each row is one fresh process.", "",
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Linux {platform.release()}, "
+        f"Python {platform.python_version()}, casadi {casadi.__version__} (IPOPT + MUMPS, Bonmin as bundled), "
+        f"load average {load} (a shared machine: compare within the table). Each row is one fresh process.", "",
         "| what | seconds | objective | notes |", "|---|---|---|---|",
         f"| F-8 switching-time stage, 4 arcs, cold (imports excluded, NLP built) | {sto['cold'][0]:.3f} | "
         f"{sto['cold'][1]:.7f} | re-simulated error {sto['cold'][2]:.1e} |",
         f"| the same, cached NLP (a second structure of 4 arcs) | {sto['cached'][0]:.3f} | {sto['cached'][1]:.7f} | "
         "target: under 0.5 s |",
-        f"| F-8 default solve (`costate solve f8`: two relaxations + multi-start) | {default['seconds']:.2f} | "
-        f"{default['objective']:.7f} | {default['solves']} switching-time solves; switches "
-        f"{', '.join(f'{s:.5f}' for s in default['switches'])} |",
+        f"| F-8 default solve (`costate solve f8`: two relaxations + multi-start), serial (`minlp.parallel=1`) | "
+        f"{serial['seconds']:.2f} | {serial['objective']:.7f} | {serial['solves']} switching-time solves; switches "
+        f"{', '.join(f'{x:.5f}' for x in serial['switches'])} |",
+        f"| the same on 2 processes (`minlp.parallel=2`, the default here) | {two['seconds']:.2f} | "
+        f"{two['objective']:.7f} | {serial['seconds'] / two['seconds']:.2f}x the serial speed; same best and same "
+        f"local optima: {'yes' if same else 'NO'} |",
         f"| naive multi-start: {naive['solves']} switching-time solves (1-8 arcs, both signs, "
-        f"{max(1, args.naive_starts // 16)} horizons in [3, 7]) | {naive['seconds']:.2f} | "
-        f"{naive['objective']:.7f} | the default search is {naive['seconds'] / default['seconds']:.1f}x faster |",
+        f"{max(1, args.naive_starts // 16)} horizons in [3, 7]), serial | {naive['seconds']:.2f} | "
+        f"{_f(naive['objective'])} | the default search is {naive['seconds'] / serial['seconds']:.1f}x faster "
+        f"serial, {naive['seconds'] / two['seconds']:.1f}x on 2 processes |",
         "",
+        "`minlp.strategy=bonmin`: Bonmin's B-BB (its time limit half the remaining wall time, counted in CPU "
+        "seconds) on the fixed grid (`minlp.bonmin_grid=fixed`, 20 intervals of 4 LGR points, one binary per "
+        "interval) or on free arcs (`free`, 8 arcs of free durations, one binary each), then the switching "
+        "times of its structure optimised. One fresh process per row:", "",
+        "| problem | grid | seconds | objective | published | Bonmin alone: status, objective, seconds | switches "
+        "| re-simulated error |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    for label, ref, grid, r in bonmin:
+        b = r["bonmin"]
+        lines.append(f"| {label} | {grid['minlp.bonmin_grid']}, {grid['minlp.bonmin_intervals']} | "
+                     f"{r['seconds']:.2f} | {_f(r['objective'])} | {ref:g} | {b.get('status', '-')}, "
+                     f"{_f(b.get('objective'))}, {b.get('seconds', 0.0):.1f} | {r['switches']} | "
+                     f"{_f(r['error'], '.1e')} |")
+    lines.append("")
     text = "\n".join(lines)
     print(text)
     if not args.no_write:

@@ -45,8 +45,10 @@ class MINLPOptions(_Strict):
     time_limit: float = Field(120.0, gt=0, description="Wall-time budget of the search [s].")
     parallel: int = Field(0, ge=0, le=64, description="Processes for the independent switching-time solves: "
                           "0 = min(2, cores), 1 = serial (always serial inside a daemonic process).")
+    bonmin_grid: Literal["fixed", "free"] = Field(
+        "fixed", description="Strategy bonmin: fixed intervals, or arcs of free durations (time transformation).")
     bonmin_intervals: int = Field(20, ge=1, le=1000,
-                                  description="Strategy bonmin: intervals of the fixed grid, one value each.")
+                                  description="Strategy bonmin: intervals (or arcs) of the grid, one value each.")
     node_limit: int = Field(2000, ge=1, le=10_000_000, description="Strategy bonmin: branch-and-bound nodes.")
     polish: bool = Field(True, description="Strategy bonmin: optimise the switching times of its structure.")
 

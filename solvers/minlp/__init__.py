@@ -11,6 +11,13 @@ Strategies (``options.minlp.strategy``):
 * ``global`` (default): both relaxations, the structures they give, and a
   multi-start over alternating structures of 1..``max_switches+1`` arcs; every
   candidate optimised, the best verified one kept, the others reported.
+* ``bonmin``: a direct MINLP solved by Bonmin (:mod:`.bonmin`): the convexified
+  transcription on a fixed grid, the weights of each interval binary, or
+  (``minlp.bonmin_grid=free``) arcs of free durations with binary values; its
+  structure then polished by switching-time optimisation (``minlp.polish``).
+
+The switching-time solves of a search are independent: they run on
+``minlp.parallel`` processes (:mod:`.parallel`), with the same result as serially.
 """
 
 from .pipeline import solve_minlp

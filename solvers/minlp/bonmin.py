@@ -1,17 +1,28 @@
-"""A direct MINLP: the convexified transcription on a fixed LGR grid, solved by Bonmin.
+"""A direct MINLP by Bonmin, on a grid of the discrete phase: fixed intervals or free arcs.
 
-The phase with discrete controls gets ``minlp.bonmin_intervals`` equal
-intervals (fractions of its free duration); on each interval the outer
-convexification's weights are one binary per admissible value (the model's
-``sum = 1`` path constraint makes them a one-hot choice) and are held equal on
-all the interval's collocation nodes, so the control is constant per interval.
-The NLP is the collocation's own (the IPOPT solver's oracle of a
-:class:`~solvers.transcription.Transcription`: same scaling, bounds, guess and
-document), with those equalities appended and the interval weights declared
-discrete.  Bonmin's NLP branch and bound (``B-BB``: the model is not convex,
-so this is a heuristic) runs within the job's remaining wall time and a node
-limit; its integer solution is a switching structure on the grid, which the
-pipeline then polishes by switching-time optimisation.
+``minlp.bonmin_grid = "fixed"`` (the classical direct approach): the phase with
+discrete controls gets ``minlp.bonmin_intervals`` equal intervals (fractions
+of its duration); on each interval the outer convexification's weights are
+binary (the model's ``sum = 1`` path constraint makes them a one-hot choice)
+and held equal on all the interval's collocation nodes, so the control is
+constant per interval.  The NLP is the collocation's own (the IPOPT
+instance's oracle of a :class:`~solvers.transcription.Transcription`: same
+scaling, bounds, guess and document), with those equalities appended and the
+interval weights declared discrete.  With terminal equalities and a free
+final time this grid may hold no integer feasible point at all: the switches
+can only fall on its points, leaving the final time as the one continuous
+degree of freedom (F-8: three terminal equalities).
+
+``"free"`` (a variable time transformation): ``minlp.bonmin_intervals`` arcs
+of free durations (zero allowed), the arc spec of the switching-time stage
+(:func:`.arcs.arc_spec`) with each arc's value a binary static parameter
+instead of a constant, so Bonmin chooses the values and the NLPs at its nodes
+the switching times.
+
+Bonmin runs its NLP branch and bound (``B-BB``: the models are not convex, so
+this is a heuristic) within a share of the remaining wall time and a node
+limit; its integer solution is a switching structure, which the pipeline
+polishes by switching-time optimisation.
 """
 
 from __future__ import annotations
@@ -31,8 +42,9 @@ from ..bounds import numeric_bounds
 from ..collocation import _document, _pack, _scales, ipopt_options
 from ..mesh import initial_mesh
 from ..model import Model, parameter_vector
-from ..transcription import NLPResult, PhaseMesh, Transcription
-from .arcs import Arc
+from ..transcription import NLPResult, PhaseMesh, Scales, Transcription
+from . import structure
+from .arcs import Arc, arc_name, arc_spec, fold_equal, merge
 
 #: Part of the remaining wall time Bonmin may use; the rest is for the polish and the report.
 #: (Bonmin's time_limit is checked between nodes and counts CPU seconds: on a loaded machine the
@@ -50,18 +62,39 @@ QUIET = {f"{k}_log_level": 0 for k in ("bb", "nlp", "lp", "milp", "oa", "fp")}
 
 @dataclass
 class GridResult:
-    solution: Solution  # on the grid, the convexified model's document with ``discrete`` filled
-    arcs: dict[int, list[Arc]]  # the grid's switching structure, per phase with discrete controls
+    label: str  # what was solved, e.g. "Bonmin on 20 intervals"
+    solution: Solution  # in the user's phases, ``discrete`` filled (objective None: no integer solution)
+    arcs: dict[int, list[Arc]]  # its switching structure, per phase with discrete controls
     status: str  # Bonmin's return status
     seconds: float
-    intervals: int
 
 
-def solve_grid(spec: Spec, parameters: dict[str, float], opts: Options, reference: Solution | None,
-               deadline: float) -> GridResult:
-    """Bonmin on the grid, from ``reference`` (a relaxation) as the starting point where given."""
+@dataclass
+class _Outcome:
+    w: np.ndarray
+    f: float
+    status: str
+    found: bool
+
+
+def solve(spec: Spec, parameters: dict[str, float], opts: Options, reference: Solution | None,
+          deadline: float) -> GridResult:
+    """Bonmin on the grid ``minlp.bonmin_grid``, from ``reference`` (a relaxation) where given."""
     t_start = time.perf_counter()
+    if opts.minlp.bonmin_grid == "free":
+        out = _free_arcs(spec, parameters, opts, reference, deadline)
+    else:
+        out = _fixed_grid(spec, parameters, opts, reference, deadline)
+    out.seconds = time.perf_counter() - t_start
+    out.solution.timing = {"total": out.seconds}
+    return out
+
+
+# ------------------------------------------------------------------ fixed grid
+def _fixed_grid(spec: Spec, parameters: dict[str, float], opts: Options, reference: Solution | None,
+                deadline: float) -> GridResult:
     m = opts.minlp
+    label = f"Bonmin on {m.bonmin_intervals} intervals"
     P, env = parameter_vector(spec, parameters)
     model = cache.model(spec, "convexified")
     bounds = numeric_bounds(spec, model, env)
@@ -82,59 +115,27 @@ def solve_grid(spec: Spec, parameters: dict[str, float], opts: Options, referenc
         for idx, _ in pm.convexified.values():
             us[i][idx] = 1.0
     scales = replace(scales, u=us)
-    tr = cache.transcription(model, [mm.points for mm in meshes])
-    tr.prepare(ipopt_options(opts, "cold"))  # its IPOPT instance's oracle is the NLP handed to Bonmin
-    w0, lbw, ubw, lbg, ubg = _pack(tr, model, bounds, guess, scales)
-    p = tr.parameters(P, meshes, scales)
-
+    tr, w0, lbw, ubw, lbg, ubg, p = _nlp(model, meshes, bounds, guess, scales, P, opts)
     rows, cols, vals, discrete = _interval_weights(tr, model, meshes)
-    discrete_mask = np.zeros(tr.nw, dtype=bool)
-    discrete_mask[discrete] = True
-    w0[discrete_mask] = np.round(w0[discrete_mask])  # an integer start (its sum-one rows may still be off)
-    remaining = max(deadline - time.perf_counter(), 1.0)
-    solver = _solver(tr, rows, cols, vals, discrete_mask, opts, remaining * TIME_SHARE)
-    n_eq = len(rows) // 2
-    out = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=np.concatenate([lbg, np.zeros(n_eq)]),
-                 ubg=np.concatenate([ubg, np.zeros(n_eq)]), p=p)
-    status = str(solver.stats().get("return_status", "unknown"))
-    w = np.asarray(out["x"]).ravel()
-    # (The Bonmin interface returns no constraint values: the collocation NLP's own, at Bonmin's point.)
-    g_all = np.asarray(tr.solver.oracle()(x=w, p=p)["g"]).ravel() if np.all(np.isfinite(w)) \
-        else np.full(tr.ng, np.nan)
-    violation = _violation(g_all, lbg, ubg)
-    found = (status in WITH_SOLUTION and np.all(np.isfinite(w)) and abs(float(out["f"])) < NO_SOLUTION
-             and violation < FEASIBLE)
-    if found:
-        w[discrete_mask] = np.round(w[discrete_mask])
-    res = NLPResult(w=w, lam_w=np.zeros(tr.nw), lam_g=np.zeros(tr.ng),
-                    g=g_all, f=float(out["f"]),
-                    status=("optimal" if status == "SUCCESS" else "acceptable") if found else "failed",
-                    return_status=status, iterations=0, seconds=time.perf_counter() - t_start, success=found)
-    sol = _document(spec, model, tr, res, meshes, scales, P, env, bounds)
+    out = _run(tr, w0, lbw, ubw, lbg, ubg, p, discrete, (rows, cols, vals), opts, deadline)
+    sol = _document(spec, model, tr, _result(tr, out), meshes, scales, P, env, bounds)
     for ps in sol.phases:  # the Bonmin interface returns no multipliers: no costates to report
         ps.costates, ps.path_multipliers = {}, {}
-    sol.message = f"Bonmin {status} on {m.bonmin_intervals} intervals"
-    if not found:
+    sol.message = f"{label}: {out.status}"
+    if not out.found:
         sol.objective = None
-        sol.message += ": no integer solution"
-        return GridResult(sol, {}, status, time.perf_counter() - t_start, m.bonmin_intervals)
+        sol.message += ", no integer solution"
+        return GridResult(label, sol, {}, out.status, 0.0)
     arcs = grid_arcs(spec, sol, model)
     single = len(spec.phases) == 1
     sol.discrete = {(c if single else f"{spec.phases[i].name}.{c}"): _discrete(spec.phases[i].name, seq, c)
                     for i, seq in arcs.items() for c in seq[0].values}
     sol.verification = verify.verify(spec, model, sol, P, env, bounds, opts, sol.verification)
-    sol.timing = {"total": time.perf_counter() - t_start}
-    return GridResult(sol, arcs, status, time.perf_counter() - t_start, m.bonmin_intervals)
+    return GridResult(label, sol, arcs, out.status, 0.0)
 
 
-def _violation(g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
-    below = np.where(np.isfinite(lo), lo - g, 0.0)
-    above = np.where(np.isfinite(hi), g - hi, 0.0)
-    v = np.maximum(np.maximum(below, above), 0.0)
-    return float(np.max(v, initial=0.0)) if np.all(np.isfinite(v)) else float("inf")
-
-
-def _interval_weights(tr: Transcription, model: Model, meshes: list[PhaseMesh]) -> tuple[list[int], list[int], list[float], list[int]]:
+def _interval_weights(tr: Transcription, model: Model,
+                      meshes: list[PhaseMesh]) -> tuple[list[int], list[int], list[float], list[int]]:
     """Rows of ``A w = 0`` holding weights equal over their interval's nodes (two entries a row),
     and the decision-vector indices of the weights declared discrete (one per interval and value).
     The last weight of each control is left out of both: the model's per-node ``sum = 1`` makes it
@@ -158,23 +159,6 @@ def _interval_weights(tr: Transcription, model: Model, meshes: list[PhaseMesh]) 
                         vals += [1.0, -1.0]
                         r += 1
     return rows, cols, vals, discrete
-
-
-def _solver(tr: Transcription, rows: list[int], cols: list[int], vals: list[float], discrete: np.ndarray,
-            opts: Options, seconds: float) -> ca.Function:
-    oracle = tr.solver.oracle()
-    x = ca.MX.sym("w", tr.nw)
-    p = ca.MX.sym("p", tr.np)
-    nlp_out = oracle(x=x, p=p)
-    n_eq = len(rows) // 2
-    A = ca.DM.triplet(rows, cols, ca.DM(vals), n_eq, tr.nw)
-    g = ca.vertcat(nlp_out["g"], ca.mtimes(A, x))
-    bonmin = {"algorithm": "B-BB", "time_limit": float(seconds), "node_limit": opts.minlp.node_limit,
-              "integer_tolerance": 1e-6, "number_strong_branch": 0,
-              "tol": opts.nlp.tolerance, "print_level": 0, "sb": "yes", **QUIET}
-    return ca.nlpsol("bonmin_grid", "bonmin", {"x": x, "p": p, "f": nlp_out["f"], "g": g},
-                     {"discrete": discrete.tolist(), "bonmin": bonmin, "print_time": False,
-                      "error_on_fail": False})
 
 
 def grid_arcs(spec: Spec, sol: Solution, model: Model) -> dict[int, list[Arc]]:
@@ -210,3 +194,168 @@ def _discrete(phase: str, seq: list[Arc], control: str) -> DiscreteControl:
             times.append(arc.t0)
         values.append(v)
     return DiscreteControl(phase=phase, values=values, switching_times=times, switches=len(times))
+
+
+# ------------------------------------------------------------------- free arcs
+def _free_arcs(spec: Spec, parameters: dict[str, float], opts: Options, reference: Solution | None,
+               deadline: float) -> GridResult:
+    K = opts.minlp.bonmin_intervals
+    label = f"Bonmin on {K} free arcs"
+    admissible = {i: structure.admissible(spec, i, parameters) for i in range(len(spec.phases))}
+    admissible = {i: v for i, v in admissible.items() if v}
+    start = _start_arcs(spec, reference, admissible, K)
+    sto, binaries = binary_arc_spec(spec, start, admissible, reference)
+    P, env = parameter_vector(sto, parameters)
+    model = cache.model(sto, "continuous")
+    bounds = numeric_bounds(sto, model, env)
+    meshes = [initial_mesh(ph.mesh.intervals if ph.mesh and ph.mesh.intervals else opts.mesh.initial_intervals,
+                           ph.mesh.points if ph.mesh and ph.mesh.points else opts.mesh.initial_points)
+              for ph in sto.phases]
+    guess = guesses.from_spec(sto, model, bounds, meshes)
+    scales = _scales(sto, model, bounds, guess, P)  # the binaries' scale is 1 (set in the spec)
+    tr, w0, lbw, ubw, lbg, ubg, p = _nlp(model, meshes, bounds, guess, scales, P, opts)
+    discrete = [int(tr.s_index[model.static_names.index(b)]) for b in binaries]
+    out = _run(tr, w0, lbw, ubw, lbg, ubg, p, discrete, ([], [], []), opts, deadline)
+    arc_sol = _document(sto, model, tr, _result(tr, out), meshes, scales, P, env, bounds)
+    arcs = {i: [Arc(_chosen(arc_sol, spec.phases[i].name, j, admissible[i]),
+                    arc_sol.phase(arc_name(spec.phases[i].name, j)).t0,
+                    arc_sol.phase(arc_name(spec.phases[i].name, j)).tf) for j in range(len(seq))]
+            for i, seq in start.items()}
+    sol = merge(arc_sol, spec, arcs)
+    for ps in sol.phases:  # the Bonmin interface returns no multipliers: no costates to report
+        ps.costates, ps.path_multipliers = {}, {}
+    sol.message = f"{label}: {out.status}"
+    if not out.found:
+        sol.objective = None
+        sol.message += ", no integer solution"
+        return GridResult(label, sol, {}, out.status, 0.0)
+    user_model = cache.model(spec, "continuous")
+    P0, env0 = parameter_vector(spec, parameters)
+    sol.verification = verify.verify(spec, user_model, sol, P0, env0, numeric_bounds(spec, user_model, env0), opts,
+                                     sol.verification)
+    folded = {i: fold_equal([a for a in seq if a.tf - a.t0 > 1e-9 * max(1.0, abs(a.tf))] or seq[:1])
+              for i, seq in arcs.items()}
+    return GridResult(label, sol, folded, out.status, 0.0)
+
+
+def _start_arcs(spec: Spec, reference: Solution | None, admissible: dict[int, dict[str, list[float]]],
+                K: int) -> dict[int, list[Arc]]:
+    """K equal arcs over each discrete phase, valued by the relaxation's dominant value at their middle."""
+    out: dict[int, list[Arc]] = {}
+    for i, values in admissible.items():
+        ph = spec.phases[i]
+        ps = reference.phase(ph.name) if reference is not None else None
+        t0, tf = (ps.t0, ps.tf) if ps is not None else (0.0, 1.0)
+        edges = np.linspace(t0, tf, K + 1)
+        mids = 0.5 * (edges[:-1] + edges[1:])
+        W = structure.relaxed_weights(ps, values, mids) if ps is not None else \
+            {c: np.eye(len(v))[:, [0] * K] for c, v in values.items()}
+        out[i] = [Arc({c: float(values[c][int(np.argmax(W[c][:, k]))]) for c in values},
+                      float(edges[k]), float(edges[k + 1])) for k in range(K)]
+    return out
+
+
+def _binary(phase: str, j: int, control: str, k: int) -> str:
+    return f"bin_{phase}_{j}_{control}_{k}"[:64]
+
+
+def binary_arc_spec(spec: Spec, arcs: dict[int, list[Arc]], admissible: dict[int, dict[str, list[float]]],
+                    reference: Solution | None) -> tuple[Spec, list[str]]:
+    """The switching-time stage's arc spec, each arc's value chosen by binary static parameters
+    (value = v0 + sum_k b_k (v_k - v0), at most one b_k set): the spec and the binaries' names."""
+    from problems.validate import validate
+
+    data = arc_spec(spec, arcs, reference).model_dump(mode="json", by_alias=True, exclude_none=True)
+    statics = data.setdefault("static_parameters", {})
+    events = data.setdefault("events", {})
+    by_name = {ph["name"]: ph for ph in data["phases"]}
+    names: list[str] = []
+    for i, seq in arcs.items():
+        pname = spec.phases[i].name
+        for j, arc in enumerate(seq):
+            ph = by_name[arc_name(pname, j)]
+            for c, vals in admissible[i].items():
+                terms = [repr(float(vals[0]))]
+                bs = []
+                for k in range(1, len(vals)):
+                    b = _binary(pname, j, c, k)
+                    statics[b] = {"lower": 0, "upper": 1, "scale": 1, "guess": float(arc.values[c] == vals[k])}
+                    terms.append(f"{b} * ({float(vals[k]) - float(vals[0])!r})")
+                    bs.append(b)
+                ph["expressions"][c] = " + ".join(terms)
+                if len(bs) > 1:
+                    events[f"one_value_{b}"[:64]] = {"expr": " + ".join(bs), "upper": 1}
+                names += bs
+    return validate(data), names
+
+
+def _chosen(arc_sol: Solution, phase: str, j: int, admissible: dict[str, list[float]]) -> dict[str, float]:
+    """Each discrete control's value on arc j from the (rounded) binaries."""
+    out = {}
+    for c, vals in admissible.items():
+        on = [k for k in range(1, len(vals)) if round(arc_sol.parameters.get(_binary(phase, j, c, k), 0.0)) == 1]
+        out[c] = float(vals[on[0]] if on else vals[0])
+    return out
+
+
+# ----------------------------------------------------------------- Bonmin itself
+def _nlp(model: Model, meshes: list[PhaseMesh], bounds, guess, scales: Scales, P: list[float], opts: Options):
+    tr = cache.transcription(model, [mm.points for mm in meshes])
+    tr.prepare(ipopt_options(opts, "cold"))  # its IPOPT instance's oracle is the NLP handed to Bonmin
+    w0, lbw, ubw, lbg, ubg = _pack(tr, model, bounds, guess, scales)
+    return tr, w0, lbw, ubw, lbg, ubg, tr.parameters(P, meshes, scales)
+
+
+def _run(tr: Transcription, w0: np.ndarray, lbw: np.ndarray, ubw: np.ndarray, lbg: np.ndarray, ubg: np.ndarray,
+         p: np.ndarray, discrete: list[int], equalities: tuple[list[int], list[int], list[float]], opts: Options,
+         deadline: float) -> _Outcome:
+    """Bonmin on the transcription's NLP with the ``discrete`` variables integer and ``A w = 0``
+    appended (``equalities``: triplets of A, two entries a row)."""
+    mask = np.zeros(tr.nw, dtype=bool)
+    mask[discrete] = True
+    w0 = w0.copy()
+    w0[mask] = np.round(w0[mask])  # an integer start
+    rows, cols, vals = equalities
+    n_eq = len(rows) // 2
+    remaining = max(deadline - time.perf_counter(), 1.0)
+    solver = _solver(tr, rows, cols, vals, mask, opts, remaining * TIME_SHARE)
+    out = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=np.concatenate([lbg, np.zeros(n_eq)]),
+                 ubg=np.concatenate([ubg, np.zeros(n_eq)]), p=p)
+    status = str(solver.stats().get("return_status", "unknown"))
+    w = np.asarray(out["x"]).ravel()
+    f = float(out["f"])
+    if not (status in WITH_SOLUTION and np.all(np.isfinite(w)) and abs(f) < NO_SOLUTION):
+        return _Outcome(w, f, status, False)
+    # (The Bonmin interface returns no constraint values: the collocation NLP's own, at Bonmin's point.)
+    g = np.asarray(tr.solver.oracle()(x=w, p=p)["g"]).ravel()
+    w[mask] = np.round(w[mask])
+    return _Outcome(w, f, status, _violation(g, lbg, ubg) < FEASIBLE)
+
+
+def _result(tr: Transcription, out: _Outcome) -> NLPResult:
+    return NLPResult(w=out.w, lam_w=np.zeros(tr.nw), lam_g=np.zeros(tr.ng), g=np.zeros(tr.ng), f=out.f,
+                     status=("optimal" if out.status == "SUCCESS" else "acceptable") if out.found else "failed",
+                     return_status=out.status, iterations=0, seconds=0.0, success=out.found)
+
+
+def _violation(g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    below = np.where(np.isfinite(lo), lo - g, 0.0)
+    above = np.where(np.isfinite(hi), g - hi, 0.0)
+    v = np.maximum(np.maximum(below, above), 0.0)
+    return float(np.max(v, initial=0.0)) if np.all(np.isfinite(v)) else float("inf")
+
+
+def _solver(tr: Transcription, rows: list[int], cols: list[int], vals: list[float], discrete: np.ndarray,
+            opts: Options, seconds: float) -> ca.Function:
+    oracle = tr.solver.oracle()
+    x = ca.MX.sym("w", tr.nw)
+    p = ca.MX.sym("p", tr.np)
+    nlp_out = oracle(x=x, p=p)
+    g = nlp_out["g"]
+    if rows:
+        g = ca.vertcat(g, ca.mtimes(ca.DM.triplet(rows, cols, ca.DM(vals), len(rows) // 2, tr.nw), x))
+    bonmin = {"algorithm": "B-BB", "time_limit": float(seconds), "node_limit": opts.minlp.node_limit,
+              "integer_tolerance": 1e-6, "tol": opts.nlp.tolerance, "print_level": 0, "sb": "yes", **QUIET}
+    return ca.nlpsol("bonmin_grid", "bonmin", {"x": x, "p": p, "f": nlp_out["f"], "g": g},
+                     {"discrete": discrete.tolist(), "bonmin": bonmin, "print_time": False,
+                      "error_on_fail": False})

@@ -55,13 +55,12 @@ def solve_minlp(spec: Spec, parameters: dict[str, float], opts: Options, progres
     grid: bonmin.GridResult | None = None
     if m.strategy == "bonmin":
         # A direct MINLP on a fixed grid, its structure then polished.
-        report({"kind": "stage", "stage": f"Bonmin on {m.bonmin_intervals} intervals"})
-        grid = bonmin.solve_grid(spec, parameters, opts, next(iter(solved_relaxed.values())), deadline)
-        label = f"Bonmin on {grid.intervals} intervals"
+        report({"kind": "stage", "stage": f"Bonmin ({m.bonmin_grid} grid of {m.bonmin_intervals})"})
+        grid = bonmin.solve(spec, parameters, opts, next(iter(solved_relaxed.values())), deadline)
         if grid.arcs:
-            results.append((label, grid.solution, grid.arcs))
+            results.append((grid.label, grid.solution, grid.arcs))
             if m.polish:
-                candidates.append((f"{label}, switching times optimised", grid.arcs, grid.solution))
+                candidates.append((f"{grid.label}, switching times optimised", grid.arcs, grid.solution))
     else:
         for rel, r in solved_relaxed.items():
             for how, arcs in structure.from_relaxed(spec, r, parameters, m.max_switches, m.min_dwell):
@@ -106,7 +105,7 @@ def solve_minlp(spec: Spec, parameters: dict[str, float], opts: Options, progres
         if not grid.arcs:
             best.message = f"{grid.solution.message}; {best.message}"
         best.minlp["bonmin"] = {"status": grid.status, "objective": grid.solution.objective,
-                                "seconds": grid.seconds, "intervals": grid.intervals,
+                                "seconds": grid.seconds, "grid": m.bonmin_grid, "intervals": m.bonmin_intervals,
                                 "switches": sum(d.switches for d in grid.solution.discrete.values())}
     return best
 

@@ -1,7 +1,8 @@
-"""``minlp.strategy=bonmin``: a direct MINLP (CasADi + Bonmin) on a fixed grid, then polished.
+"""``minlp.strategy=bonmin``: a direct MINLP (CasADi + Bonmin) on a grid, then polished.
 
-F-8 is not here: on a fixed grid its terminal equalities leave Bonmin no integer feasible point
-within minutes (bench/minlp_speed.py shows the figures)."""
+F-8 on the fixed grid is not here: its three terminal equalities with the switches on grid points
+leave Bonmin no integer feasible point (none within 160 s; bench/minlp_speed.py has the figures).
+On free arcs it is."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import math
 import pytest
 
 BONMIN = ("--option", "minlp.strategy=bonmin")
+FREE_ARCS = (*BONMIN, "--option", "minlp.bonmin_grid=free", "--option", "minlp.bonmin_intervals=8")
+F8_BEST_SWITCHES = [1.13276, 1.48026, 3.08914]
 
 
 def test_rocket_car_by_bonmin(solve_cli, spec_file):
@@ -47,3 +50,24 @@ def test_moon_lander_by_bonmin_reaches_the_analytic_optimum(solve_cli, spec_file
     grid = sol.minlp["bonmin"]
     assert grid["objective"] >= sol.objective - 1e-8  # the grid's point is feasible for the polish
     assert grid["switches"] >= 1
+
+
+def test_moon_lander_by_bonmin_on_free_arcs(solve_cli, spec_file):
+    sol = solve_cli(spec_file("moon-lander-discrete"), *FREE_ARCS)
+    assert sol.objective == pytest.approx(2 * math.sqrt(17), rel=1e-8)
+    assert sol.discrete["T"].switching_times == pytest.approx([(-12 + math.sqrt(612)) / 9], abs=1e-6)
+    grid = sol.minlp["bonmin"]
+    assert grid["grid"] == "free" and grid["intervals"] == 8
+    # On free arcs Bonmin's own solution already has the optimal switching time.
+    assert grid["objective"] == pytest.approx(2 * math.sqrt(17), rel=1e-7) and grid["switches"] == 1
+
+
+def test_f8_by_bonmin_on_eight_free_arcs_finds_the_best_known_optimum(solve_cli):
+    sol = solve_cli("f8", *FREE_ARCS)
+    assert sol.objective <= 3.78152
+    u = sol.discrete["u"]
+    assert u.switches == 3
+    assert u.switching_times == pytest.approx(F8_BEST_SWITCHES, abs=1e-4)
+    assert sol.verification.resimulated_terminal_error <= 1e-8
+    assert sol.minlp["bonmin"]["status"] == "SUCCESS"
+    assert sol.minlp["bonmin"]["objective"] == pytest.approx(sol.objective, abs=1e-4)
