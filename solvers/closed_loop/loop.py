@@ -68,20 +68,22 @@ def run_closed_loop(spec: Spec, loop: ClosedLoop, parameters: Mapping[str, float
     report({"kind": "stage", "stage": "open-loop"})
     open_loop = solve(spec, params, opts, progress=report)
     if not open_loop.solved:
-        return Solution(status="failed", message=f"the open-loop solve failed: {open_loop.message}",
-                        diagnostics=open_loop.diagnostics, timing={"total": time.perf_counter() - started},
-                        closed_loop={"period": loop.period, "steps": [], "plans": [],
-                                     "open_loop": open_loop.model_dump(mode="json"),
-                                     "controller": loop.controller.kind})
+        return failed(f"the open-loop solve failed: {open_loop.message}", loop, open_loop, started,
+                      open_loop.diagnostics)
     try:
         return _Flight(spec, loop, params, opts, open_loop, report, started).run()
     except Exception as err:  # numerical trouble of any kind ends as a failed document
-        return Solution(status="failed", message=f"{type(err).__name__}: {err}",
-                        diagnostics=[{"kind": "exception", "traceback": traceback.format_exc(limit=8)}],
-                        timing={"total": time.perf_counter() - started},
-                        closed_loop={"period": loop.period, "steps": [], "plans": [],
-                                     "open_loop": open_loop.model_dump(mode="json"),
-                                     "controller": loop.controller.kind})
+        return failed(f"{type(err).__name__}: {err}", loop, open_loop, started,
+                      [{"kind": "exception", "traceback": traceback.format_exc(limit=8)}])
+
+
+def failed(message: str, loop: ClosedLoop, open_loop: Solution, started: float,
+           diagnostics: list[dict[str, Any]] | None = None) -> Solution:
+    """A closed loop that did not fly: no phases, the open-loop plan kept for the record."""
+    return Solution(status="failed", message=message, diagnostics=diagnostics or [],
+                    timing={"total": time.perf_counter() - started},
+                    closed_loop={"period": loop.period, "steps": [], "plans": [],
+                                 "open_loop": open_loop.model_dump(mode="json"), "controller": loop.controller.kind})
 
 
 def _past(ps: PhaseSolution) -> Past:
@@ -125,6 +127,9 @@ class _Flight:
     def run(self) -> Solution:
         loop, ol = self.loop, self.open_loop
         start = ol.phases[0].t0 if loop.start is None else loop.start
+        if not ol.phases[0].t0 <= start < ol.phases[-1].tf:
+            return failed(f"closed_loop.start = {start:g} lies outside the open-loop plan "
+                          f"[{ol.phases[0].t0:g}, {ol.phases[-1].tf:g}]", loop, ol, self.started)
         p = next((i for i, ps in enumerate(ol.phases) if start < ps.tf), len(ol.phases) - 1)
         past = {self.spec.phases[i].name: _past(ol.phases[i]) for i in range(p)}
         self.controller.enter(p, past)

@@ -245,3 +245,10 @@ def test_a_two_phase_loop_flies_through_the_phase_switch(spec_file):
         assert second.states["v"][-1] == pytest.approx(0.0, abs=1e-9)
         errors.append(sol.objective - 0.75)
     assert 0 < errors[1] < 0.5 * errors[0] < 1e-3  # the held control's cost, shrinking with the period
+
+
+def test_a_start_outside_the_plan_fails_with_a_message():
+    spec = library.get("bryson-denham")
+    sol = run_closed_loop(spec, validate_closed_loop({"period": 0.1, "start": 1.5}, spec))
+    assert sol.status == "failed" and "closed_loop.start = 1.5 lies outside the open-loop plan [0, 1]" in sol.message
+    assert sol.phases == [] and sol.closed_loop["open_loop"]["status"] == "optimal"
