@@ -154,7 +154,6 @@ class _Checker:
         self.spec, self.loop = spec, loop
         self.issues: list[SpecIssue] = []
         self.states = {s for p in spec.phases for s in p.states}
-        self.controls = {c for p in spec.phases for c in p.controls}
 
     def add(self, path: str, message: str) -> None:
         self.issues.append(SpecIssue(f"{ROOT}.{path}", message))
@@ -260,12 +259,14 @@ class _Checker:
                          "unknown option" if e["type"] == "extra_forbidden" else e["msg"])
 
 
-def dotted_keys(options: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested and dotted option keys alike as dotted keys ({"mesh": {"tolerance": 1}} -> mesh.tolerance)."""
+def dotted_keys(options: Mapping[str, Any], prefix: str = "", depth: int = 0) -> dict[str, Any]:
+    """Nested and dotted option keys alike as dotted keys ({"mesh": {"tolerance": 1}} -> mesh.tolerance).
+
+    Options nest two levels; anything deeper stays a value (and fails validation as one)."""
     out: dict[str, Any] = {}
     for key, value in options.items():
-        if isinstance(value, Mapping):
-            out.update(dotted_keys(value, f"{prefix}{key}."))
+        if isinstance(value, Mapping) and depth < 4:
+            out.update(dotted_keys(value, f"{prefix}{key}.", depth + 1))
         else:
             out[f"{prefix}{key}"] = value
     return out

@@ -188,3 +188,19 @@ def test_library_has_the_three_cases():
     assert library.closed_loop_cases() == ["attitude-mpc", "bunt-replan", "flight-level-gust"]
     with pytest.raises(KeyError):
         library.closed_loop_case("nope")
+
+
+def test_hostile_values_end_as_issues():
+    deep: dict = {}
+    node = deep
+    for _ in range(3000):
+        node["a"] = {}
+        node = node["a"]
+    data = flight()
+    data["controller"]["options"] = deep
+    data["plant"]["disturbance"]["V"] = "x" * 30000
+    data["plant"]["disturbance"]["h"] = "1" + "+1" * 5 + "\u202e"
+    out = issues(data)
+    assert "closed_loop.controller.options.a: unknown option" in out
+    assert "closed_loop.plant.disturbance.V: expression longer than 20000 characters" in out
+    assert any(o.startswith("closed_loop.plant.disturbance.h: ") and o.isprintable() for o in out)
