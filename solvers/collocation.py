@@ -131,8 +131,8 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
         t_mesh = time.perf_counter()
         sol = _document(spec, model, tr, res, meshes, scales, P, env, bounds)
         snaps = _snapshots(spec, model, tr, res, scales, bounds, opts, sol)
-        errs = [phase_errors(pm.node, meshes[i], snaps[i], _statics(tr, res, scales), np.asarray(P))
-                for i, pm in enumerate(model.phases)]
+        errs = [phase_errors(pm.node, meshes[i], snaps[i], _statics(tr, res, scales), np.asarray(P),
+                             classify=it < opts.mesh.max_iterations) for i, pm in enumerate(model.phases)]
         max_err = max(float(e.dynamics.max()) for e in errs)
         max_ratio = max(float(e.ratio.max()) for e in errs)
         timing["mesh"] += time.perf_counter() - t_mesh
@@ -144,9 +144,10 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             objective=sol.objective, seconds=built + res.seconds + time.perf_counter() - t_mesh,
             status=res.return_status)
         history.append(entry)
-        report({"kind": "mesh", "mesh_iteration": it, "max_error": max_err, "objective": sol.objective,
-                "points": entry.points, "intervals": entry.intervals, "status": res.status,
-                "solution": sol.model_dump(mode="json")})
+        if progress is not None:  # (the document of every mesh costs a dump: only for a listener)
+            report({"kind": "mesh", "mesh_iteration": it, "max_error": max_err, "objective": sol.objective,
+                    "points": entry.points, "intervals": entry.intervals, "status": res.status,
+                    "solution": sol.model_dump(mode="json")})
         if not sol.solved:
             limited = res.status == "limit"
             if best is None:

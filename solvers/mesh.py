@@ -62,7 +62,7 @@ class IntervalErrors:
     dynamics: np.ndarray  # per interval: max relative dynamics error
     path: np.ndarray  # per interval: max scaled path/bound violation between nodes
     by_path: np.ndarray  # per interval: the ratio comes from a violation, not from the dynamics
-    smooth: np.ndarray  # per interval: the state polynomials' Legendre coefficients decay fast
+    smooth: np.ndarray  # per failing interval: the state polynomials' Legendre coefficients decay fast
 
 
 @dataclass
@@ -84,7 +84,9 @@ class PhaseSnapshot:
 
 
 def phase_errors(node: ca.Function, mesh: PhaseMesh, snap: PhaseSnapshot, S: np.ndarray,
-                 P: np.ndarray) -> IntervalErrors:
+                 P: np.ndarray, classify: bool = True) -> IntervalErrors:
+    """The error estimate of every interval; ``classify``: also whether the failing ones are smooth
+    (only a refinement asks, so the last mesh a solve may use skips it)."""
     offsets = mesh.offsets()
     K = mesh.intervals
     ratio = np.zeros(K)
@@ -150,7 +152,7 @@ def phase_errors(node: ca.Function, mesh: PhaseMesh, snap: PhaseSnapshot, S: np.
             pth[k] = v
             ratio[k] = max(r, v / float(np.min(snap.tolerances)))
             by_path[k] = v / float(np.min(snap.tolerances)) > r
-            smooth[k] = decays(snap.X[:, offsets[k]:offsets[k] + n + 1], n)
+            smooth[k] = classify and ratio[k] > 1.0 and decays(snap.X[:, offsets[k]:offsets[k] + n + 1], n)
     return IntervalErrors(ratio, dyn, pth, by_path, smooth)
 
 

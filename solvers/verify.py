@@ -112,19 +112,35 @@ def verify(spec: Spec, model: Model, sol: Solution, P: list[float], env: dict[st
                         resimulated_terminal_error=worst_term, phases=details)
 
 
-def _between_nodes(pm, ps: PhaseSolution, b, S, P, samples: int, spec: Spec, index: int):
-    from problems.solution import sample_phase
+def _samples(pm, ps: PhaseSolution, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, states and controls at ``samples`` evenly spaced interior points of every interval,
+    from the collocation polynomials (one interpolation matrix per degree: the points sit at the
+    same places of every interval)."""
+    pts = list(ps.mesh.points)
+    K = len(pts)
+    br = np.asarray(ps.mesh.breaks, float)
+    off = np.concatenate([[0], np.cumsum(pts)]).astype(int)
+    tau = np.linspace(-1.0, 1.0, samples + 2)[1:-1]
+    Xn = np.array([ps.states[s] for s in pm.states], float)
+    Un = np.array([ps.controls[c] for c in pm.controls], float) if pm.controls else np.zeros((0, off[-1] + 1))
+    t = (br[:-1, None] + (br[1:] - br[:-1])[:, None] * (tau[None, :] + 1) / 2).ravel()
+    X = np.zeros((Xn.shape[0], K, samples))
+    U = np.zeros((Un.shape[0], K, samples))
+    for n in sorted(set(pts)):
+        ks = np.array([k for k in range(K) if pts[k] == n])
+        Ms = radau.interpolation_matrix(radau.state_nodes(n), tau)  # samples x (n+1)
+        Mc = radau.interpolation_matrix(radau.lgr(n)[0], tau)  # samples x n
+        idx = off[ks][:, None] + np.arange(n + 1)[None, :]  # intervals x (n+1)
+        X[:, ks, :] = Xn[:, idx] @ Ms.T
+        if Un.shape[0]:
+            U[:, ks, :] = Un[:, idx[:, :n]] @ Mc.T
+    return t, X.reshape(Xn.shape[0], -1), U.reshape(Un.shape[0], -1)
 
-    times = []
-    for k in range(len(ps.mesh.points)):
-        a, z = ps.mesh.breaks[k], ps.mesh.breaks[k + 1]
-        times.append(np.linspace(a, z, samples + 2)[1:-1])
-    t = np.concatenate(times) if times else np.zeros(0)
-    if t.size == 0:
+
+def _between_nodes(pm, ps: PhaseSolution, b, S, P, samples: int, spec: Spec, index: int):
+    if not ps.mesh.points or samples <= 0:
         return 0.0, None
-    svals, cvals = sample_phase(ps, t)
-    X = np.array([svals[s] for s in pm.states])
-    U = np.array([cvals[c] for c in pm.controls]) if pm.controls else np.zeros((0, t.size))
+    t, X, U = _samples(pm, ps, samples)
     _, G, _ = pm.node.map(t.size)(X, U, t[None, :], ps.t0, ps.tf, S, P)
     G = np.asarray(G)
     worst, where = 0.0, None
