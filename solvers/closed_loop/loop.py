@@ -83,7 +83,13 @@ def failed(message: str, loop: ClosedLoop, open_loop: Solution, started: float,
     return Solution(status="failed", message=message, diagnostics=diagnostics or [],
                     timing={"total": time.perf_counter() - started},
                     closed_loop={"period": loop.period, "steps": [], "plans": [],
-                                 "open_loop": open_loop.model_dump(mode="json"), "controller": loop.controller.kind})
+                                 "open_loop": _plan_document(open_loop), "controller": loop.controller.kind})
+
+
+def _plan_document(sol: Solution) -> dict[str, Any]:
+    """The open-loop plan as it goes into the document: without its NLP point (solver state, the
+    bulk of its size)."""
+    return sol.model_dump(mode="json", exclude={"nlp"})
 
 
 def _past(ps: PhaseSolution) -> Past:
@@ -342,7 +348,7 @@ class _Flight:
             "period": self.loop.period,
             "steps": self.steps,
             "plans": [self.plans[i] for i in keep],
-            "open_loop": self.open_loop.model_dump(mode="json"),
+            "open_loop": _plan_document(self.open_loop),
             "tracking": tracking,
             "violations": {k: v[1] for k, v in violations.items()},
             "relative_violations": {k: v[0] for k, v in violations.items()},
