@@ -36,9 +36,10 @@ import numpy as np
 from problems.options import Options
 from problems.solution import DiscreteControl, Solution
 from problems.spec import Spec
+from problems.validate import validate
 
 from .. import cache, guess as guesses, verify
-from ..bounds import numeric_bounds
+from ..bounds import Bounds, numeric_bounds
 from ..collocation import _document, _pack, _scales, ipopt_options
 from ..mesh import initial_mesh
 from ..model import Model, parameter_vector
@@ -118,14 +119,10 @@ def _fixed_grid(spec: Spec, parameters: dict[str, float], opts: Options, referen
     tr, w0, lbw, ubw, lbg, ubg, p = _nlp(model, meshes, bounds, guess, scales, P, opts)
     rows, cols, vals, discrete = _interval_weights(tr, model, meshes)
     out = _run(tr, w0, lbw, ubw, lbg, ubg, p, discrete, (rows, cols, vals), opts, deadline)
-    sol = _document(spec, model, tr, _result(tr, out), meshes, scales, P, env, bounds)
-    for ps in sol.phases:  # the Bonmin interface returns no multipliers: no costates to report
-        ps.costates, ps.path_multipliers = {}, {}
-    sol.message = f"{label}: {out.status}"
     if not out.found:
-        sol.objective = None
-        sol.message += ", no integer solution"
-        return GridResult(label, sol, {}, out.status, 0.0)
+        return _nothing(label, out)
+    sol = _document(spec, model, tr, _result(tr, out), meshes, scales, P, env, bounds)
+    _no_multipliers(sol, f"{label}: {out.status}")
     arcs = grid_arcs(spec, sol, model)
     single = len(spec.phases) == 1
     sol.discrete = {(c if single else f"{spec.phases[i].name}.{c}"): _discrete(spec.phases[i].name, seq, c)
@@ -216,19 +213,15 @@ def _free_arcs(spec: Spec, parameters: dict[str, float], opts: Options, referenc
     tr, w0, lbw, ubw, lbg, ubg, p = _nlp(model, meshes, bounds, guess, scales, P, opts)
     discrete = [int(tr.s_index[model.static_names.index(b)]) for b in binaries]
     out = _run(tr, w0, lbw, ubw, lbg, ubg, p, discrete, ([], [], []), opts, deadline)
+    if not out.found:
+        return _nothing(label, out)
     arc_sol = _document(sto, model, tr, _result(tr, out), meshes, scales, P, env, bounds)
     arcs = {i: [Arc(_chosen(arc_sol, spec.phases[i].name, j, admissible[i]),
                     arc_sol.phase(arc_name(spec.phases[i].name, j)).t0,
                     arc_sol.phase(arc_name(spec.phases[i].name, j)).tf) for j in range(len(seq))]
             for i, seq in start.items()}
     sol = merge(arc_sol, spec, arcs)
-    for ps in sol.phases:  # the Bonmin interface returns no multipliers: no costates to report
-        ps.costates, ps.path_multipliers = {}, {}
-    sol.message = f"{label}: {out.status}"
-    if not out.found:
-        sol.objective = None
-        sol.message += ", no integer solution"
-        return GridResult(label, sol, {}, out.status, 0.0)
+    _no_multipliers(sol, f"{label}: {out.status}")
     user_model = cache.model(spec, "continuous")
     P0, env0 = parameter_vector(spec, parameters)
     sol.verification = verify.verify(spec, user_model, sol, P0, env0, numeric_bounds(spec, user_model, env0), opts,
@@ -263,8 +256,6 @@ def binary_arc_spec(spec: Spec, arcs: dict[int, list[Arc]], admissible: dict[int
                     reference: Solution | None) -> tuple[Spec, list[str]]:
     """The switching-time stage's arc spec, each arc's value chosen by binary static parameters
     (value = v0 + sum_k b_k (v_k - v0), at most one b_k set): the spec and the binaries' names."""
-    from problems.validate import validate
-
     data = arc_spec(spec, arcs, reference).model_dump(mode="json", by_alias=True, exclude_none=True)
     statics = data.setdefault("static_parameters", {})
     events = data.setdefault("events", {})
@@ -299,7 +290,10 @@ def _chosen(arc_sol: Solution, phase: str, j: int, admissible: dict[str, list[fl
 
 
 # ----------------------------------------------------------------- Bonmin itself
-def _nlp(model: Model, meshes: list[PhaseMesh], bounds, guess, scales: Scales, P: list[float], opts: Options):
+def _nlp(model: Model, meshes: list[PhaseMesh], bounds: Bounds, guess: list[guesses.PhaseGuess], scales: Scales,
+         P: list[float], opts: Options) -> tuple[Transcription, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, np.ndarray]:
+    """The transcription of ``model`` on ``meshes``, packed: its NLP's start, bounds and parameters."""
     tr = cache.transcription(model, [mm.points for mm in meshes])
     tr.prepare(ipopt_options(opts, "cold"))  # its IPOPT instance's oracle is the NLP handed to Bonmin
     w0, lbw, ubw, lbg, ubg = _pack(tr, model, bounds, guess, scales)
@@ -332,9 +326,21 @@ def _run(tr: Transcription, w0: np.ndarray, lbw: np.ndarray, ubw: np.ndarray, lb
     return _Outcome(w, f, status, _violation(g, lbg, ubg) < FEASIBLE)
 
 
+def _nothing(label: str, out: _Outcome) -> GridResult:
+    return GridResult(label, Solution(status="failed", message=f"{label}: {out.status}, no integer solution"),
+                      {}, out.status, 0.0)
+
+
+def _no_multipliers(sol: Solution, message: str) -> None:
+    """The Bonmin interface returns no multipliers: no costates to report."""
+    for ps in sol.phases:
+        ps.costates, ps.path_multipliers = {}, {}
+    sol.message = message
+
+
 def _result(tr: Transcription, out: _Outcome) -> NLPResult:
     return NLPResult(w=out.w, lam_w=np.zeros(tr.nw), lam_g=np.zeros(tr.ng), g=np.zeros(tr.ng), f=out.f,
-                     status=("optimal" if out.status == "SUCCESS" else "acceptable") if out.found else "failed",
+                     status="optimal" if out.status == "SUCCESS" else "acceptable",
                      return_status=out.status, iterations=0, seconds=0.0, success=out.found)
 
 

@@ -54,7 +54,7 @@ def solve_minlp(spec: Spec, parameters: dict[str, float], opts: Options, progres
     candidates: list[tuple[str, dict[int, list[Arc]], Solution | None]] = []
     grid: bonmin.GridResult | None = None
     if m.strategy == "bonmin":
-        # A direct MINLP on a fixed grid, its structure then polished.
+        # A direct MINLP on a grid (fixed intervals or free arcs), its structure then polished.
         report({"kind": "stage", "stage": f"Bonmin ({m.bonmin_grid} grid of {m.bonmin_intervals})"})
         grid = bonmin.solve(spec, parameters, opts, next(iter(solved_relaxed.values())), deadline)
         if grid.arcs:
