@@ -55,9 +55,13 @@ def figures_of(loop: Mapping[str, Any]) -> dict[str, Any]:
     steps = [s for s in loop.get("steps") or [] if isinstance(s, dict)]
     times = [float(s["solve_seconds"]) for s in steps if isinstance(s.get("solve_seconds"), (int, float))]
     bad = [s for s in steps if s.get("status") not in SOLVED]
+    auxiliary = set(loop.get("auxiliary_constraints") or [])  # on controls the plant never sees
+    violations = dict(loop.get("violations") or {})
     return {"steps": len(steps), "median_solve_seconds": statistics.median(times) if times else None,
             "real_time_factor": loop.get("real_time_factor"), "tracking": dict(loop.get("tracking") or {}),
-            "violations": dict(loop.get("violations") or {}), "unsolved_steps": len(bad),
+            "violations": {k: v for k, v in violations.items() if k not in auxiliary},
+            "auxiliary": {k: v for k, v in violations.items() if k in auxiliary},
+            "soft_outputs": dict(loop.get("soft_output_violations") or {}), "unsolved_steps": len(bad),
             "first_unsolved": (bad[0].get("step"), bad[0].get("status")) if bad else None}
 
 

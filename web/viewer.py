@@ -499,11 +499,16 @@ class Viewer:
         assert self.loop is not None
         f, lv = self.loop.figures, self.loop
         every = f" of {lv.period:g} s" if lv.period else ""
-        worst_track = max(f["tracking"].values(), default=None)
-        worst_viol = max(f["violations"].values(), default=None)
-        return (f"closed loop ({md(lv.controller)}): {f['steps']} steps{every} · median re-solve "
-                f"{_fmt(f['median_solve_seconds'])} s · real-time factor {_fmt(f['real_time_factor'])} · "
-                f"largest tracking rms {_fmt(worst_track)} · largest violation {_fmt(worst_viol)}")
+        bits = [f"closed loop ({md(lv.controller)}): {f['steps']} steps{every}",
+                f"median re-solve {_fmt(f['median_solve_seconds'])} s",
+                f"real-time factor {_fmt(f['real_time_factor'])}"]
+        track = list(f["tracking"].items())  # each in its state's unit: named, never compared
+        if track:
+            bits.append("tracking rms " + ", ".join(f"{md(k)} {_fmt(v)}" for k, v in track[:3])
+                        + (", …" if len(track) > 3 else ""))
+        worst = max(((v, k) for k, v in f["violations"].items() if v), default=None)
+        bits.append(f"largest violation {md(worst[1])} {_fmt(worst[0])}" if worst else "no violation")
+        return " · ".join(bits)
 
     def _loop_text(self) -> str:
         """The loop's figures; while it runs, the steps so far (from the job's step events)."""
@@ -528,6 +533,10 @@ class Viewer:
             lines.append("largest violations: " + " · ".join(f"{md(k)} {_fmt(v)}" for k, v in violated[:6]))
         elif f["violations"]:
             lines.append(f"no constraint violated on the flight ({len(f['violations'])} checked)")
+        for key, what in (("auxiliary", "constraints on controls the plant never sees (not held against the "
+                                        "flight)"), ("soft_outputs", "soft output constraints (slack)")):
+            if f[key]:
+                lines.append(f"{what}: " + " · ".join(f"{md(k)} {_fmt(v)}" for k, v in f[key].items()))
         if f["unsolved_steps"]:
             step, status = f["first_unsolved"]
             lines.append(f"{f['unsolved_steps']} re-solves failed (the first at step {step}: {md(str(status))})")

@@ -48,8 +48,9 @@ def test_flown_path_open_loop_plan_and_plan_slider(server, flight, new_context):
     assert "closed loop (ocp)" in body and f"{STEPS} steps of 2 s" in body
     assert "real-time factor" in body and "median re-solve" in body
     assert "tracking error" in body
-    violated = sorted((k for k, v in doc["closed_loop"]["violations"].items() if v),
-                      key=lambda k: -doc["closed_loop"]["violations"][k])
+    loop = doc["closed_loop"]
+    violated = sorted((k for k, v in loop["violations"].items() if v and k not in loop["auxiliary_constraints"]),
+                      key=lambda k: -loop["violations"][k])
     assert ("largest violations: " + violated[0] if violated else "no constraint violated on the flight") in body
     assert "plan of step 0 from t = 0" in body
 
