@@ -125,8 +125,10 @@ function row(j) {
   if (done) links.push(`<a href="${esc(L.solution)}">solution</a>`, `<a href="${esc(L.solution)}?format=csv">csv</a>`);
   links.push(`<a href="${esc(L.events)}">events</a>`, `<a href="${esc(L.log)}">log</a>`);
   const obj = j.result ? j.result.objective : (j.progress || {}).objective;
-  return `<tr data-job="${esc(j.id)}" data-status="${esc(j.status)}" data-kind="${esc(j.kind)}"><td><code>${esc(j.id.slice(0, 12))}</code></td>
-    <td>${esc(j.problem)}${j.kind === "closed-loop" ? " (closed loop)" : ""}</td><td class="status ${esc(j.status)}">${esc(j.status)}</td>
+  const kind = j.kind === "closed-loop" ? " (closed loop)" : "";
+  return `<tr data-job="${esc(j.id)}" data-status="${esc(j.status)}" data-kind="${esc(j.kind)}">
+    <td><code>${esc(j.id.slice(0, 12))}</code></td>
+    <td>${esc(j.problem)}${kind}</td><td class="status ${esc(j.status)}">${esc(j.status)}</td>
     <td class="num">${fmt(obj)}</td><td class="progress">${progress(j)}</td>
     <td>${esc((j.created_at || "").replace("T", " ").slice(0, 19))}</td><td>${links.join(" · ")}</td></tr>`;
 }
