@@ -44,6 +44,10 @@ def test_closed_loop_cases_are_listed_with_their_loops(server):
         one = c.get("/closed-loop-cases/bunt-replan").json()
         assert one == library_case("bunt-replan")
         assert_problem(c.get("/closed-loop-cases/no-such-case"), 404)
+    from service.client import Client
+
+    with Client(server.url) as client:  # the typed client reads the same list
+        assert [k.model_dump() for k in client.closed_loop_cases()] == cases
 
 
 def library_case(name: str) -> dict:
