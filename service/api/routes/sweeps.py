@@ -4,6 +4,7 @@ of work (continuation in one solve process); each member is a job of its own."""
 from __future__ import annotations
 
 from collections import OrderedDict
+from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Query, Request, Response
@@ -19,7 +20,7 @@ from ...store import sweeps as sw
 from ..deps import Runtime, errors, rate_limit, runtime, tenant
 from ..schemas import PROBLEM_NAME, JobStatus
 from ..sse import event_stream, resume_from
-from .jobs import _cursor, _uncursor
+from .jobs import SSE_EVENT, _cursor, _uncursor
 
 router = APIRouter(tags=["sweeps"])
 
@@ -52,6 +53,34 @@ class SweepRequest(BaseModel):
         if (self.problem is None) == (self.spec is None):
             raise ValueError("give exactly one of 'problem' (a library name) or 'spec'")
         return self
+
+
+class SweepItem(BaseModel):
+    """A sweep in a listing: its state (its unit of work's) and its members' counts by state."""
+
+    id: str
+    problem: str
+    status: JobStatus
+    mode: Literal["factorial", "zip"]
+    grid: dict[str, list[float]]
+    outputs: list[str]
+    parameters: dict[str, Any] = Field(description="The values of the parameters the grid does not set.")
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    cancel_requested: bool
+    progress: dict[str, Any]
+    result: dict[str, Any] | None
+    error: dict[str, Any] | None
+    counts: dict[str, int] = Field(description="Members by state.")
+    unit: str = Field(description="The job id of the sweep's unit of work.")
+    links: dict[str, str]
+
+
+class SweepPage(BaseModel):
+    items: list[SweepItem]
+    next_cursor: str | None = Field(None, description="Pass as ?cursor= for the next (older) page.")
+    next: str | None = Field(None, description="URL of the next page.")
 
 
 _specs: OrderedDict[str, Any] = OrderedDict()
@@ -121,7 +150,7 @@ def submit(body: SweepRequest, request: Request, response: Response, who: str = 
     return logic.resource(sweep)
 
 
-@router.get("/sweeps", summary="List sweeps, newest first",
+@router.get("/sweeps", response_model=SweepPage, summary="List sweeps, newest first",
             description="Each sweep with its state (its unit of work's) and its members' `counts` by state; "
                         "`GET /sweeps/{id}` has the members and the summary table. Filters combine with AND; "
                         "`status` may be repeated. Pages are cut by `cursor`.",
@@ -179,7 +208,7 @@ def cancel(sweep_id: SweepId, request: Request, who: str = Depends(tenant)) -> d
                         "kept solution: its index, job, status, objective). Each member's own progress is at "
                         "its job's events. Resume with `Last-Event-ID`.",
             response_class=StreamingResponse,
-            responses={200: {"content": {"text/event-stream": {"schema": {"type": "string"}}}}, **errors(404, 422)})
+            responses={200: {"content": {"text/event-stream": {"schema": SSE_EVENT}}}, **errors(404, 422)})
 async def events(sweep_id: SweepId, request: Request, who: str = Depends(tenant),
                  last_event_id: Annotated[int | None, Query(ge=0)] = None):
     rt = runtime(request)
