@@ -63,5 +63,9 @@ class Unauthorized(ServiceError):
     status, slug, title = 401, "unauthorized", "Unauthorized"
 
 
+class Forbidden(ServiceError):
+    status, slug, title = 403, "forbidden", "Forbidden"
+
+
 class Unavailable(ServiceError):
     status, slug, title = 503, "unavailable", "Service unavailable"

@@ -12,7 +12,7 @@ from typing import Any
 from fastapi import Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 
-from ..errors import RateLimited, ServiceError, Unauthorized
+from ..errors import Forbidden, RateLimited, Unauthorized
 from ..settings import Settings, hash_key
 from ..store import Store
 from ..workers import Executor
@@ -82,10 +82,6 @@ def tenant(request: Request, creds: HTTPAuthorizationCredentials | None = Securi
     if found is None:
         raise Unauthorized("unknown API key", headers=dict(_CHALLENGE))
     return found
-
-
-class Forbidden(ServiceError):
-    status, slug, title = 403, "forbidden", "Forbidden"
 
 
 def admin(request: Request, creds: HTTPAuthorizationCredentials | None = Security(bearer),
