@@ -21,7 +21,10 @@ from problems.solution import DiscreteControl, PhaseMesh, PhaseSolution, Solutio
 from problems.spec import Spec
 from problems.validate import validate
 
-ARC_MESH = {"intervals": 2, "points": 6}
+#: Each arc's first mesh (refined from there). Measured on F-8 (48 alternating starts of 1-8 arcs,
+#: 3 horizons): degree 4 rather than 6 took 35% fewer IPOPT iterations and verified 28 optima rather
+#: than 26; the default F-8 solve 5.2 s rather than 12.9 s.
+ARC_MESH = {"intervals": 2, "points": 4}
 
 
 @dataclass
@@ -46,8 +49,9 @@ def arc_name(phase: str, j: int) -> str:
     return f"{phase}_arc{j}"
 
 
-def arc_spec(spec: Spec, arcs: dict[int, list[Arc]], reference: Solution | None = None) -> Spec:
-    """The spec with each phase in ``arcs`` split into its arcs."""
+def arc_spec(spec: Spec, arcs: dict[int, list[Arc]], reference: Solution | None = None,
+             mesh: dict[str, int] | None = None) -> Spec:
+    """The spec with each phase in ``arcs`` split into its arcs, each on ``mesh`` (default ARC_MESH)."""
     data = spec.model_dump(mode="json", by_alias=True, exclude_none=True)
     data["name"] = f"{spec.name}-arcs"[:64]
     data["models"] = {}
@@ -84,7 +88,7 @@ def arc_spec(spec: Spec, arcs: dict[int, list[Arc]], reference: Solution | None 
                 a["time"]["t0"] = {"lower": t0_lo, "upper": tf_hi, "guess": arc.t0}
             if j < len(seq) - 1:
                 a["time"]["tf"] = {"lower": t0_lo, "upper": tf_hi, "guess": arc.tf}
-            a["mesh"] = dict(ARC_MESH)
+            a["mesh"] = dict(mesh or ARC_MESH)
             a["guess"] = _arc_guess(a, arc, reference, ph.name)
             phases_out.append(a)
             if j > 0:

@@ -57,6 +57,8 @@ NO_SOLUTION = 1e40
 FEASIBLE = 1e-6
 #: Bonmin statuses that come with an integer feasible point.
 WITH_SOLUTION = {"SUCCESS", "LIMIT_EXCEEDED", "USER_INTERRUPT"}
+#: Each free arc's mesh: Bonmin's NLPs are not refined, so finer than the switching-time stage's first.
+FREE_ARC_MESH = {"intervals": 2, "points": 6}
 #: (Bonmin still prints its NLP0014I line per node NLP: to the job's log, like IPOPT's output.)
 QUIET = {f"{k}_log_level": 0 for k in ("bb", "nlp", "lp", "milp", "oa", "fp")}
 
@@ -256,7 +258,7 @@ def binary_arc_spec(spec: Spec, arcs: dict[int, list[Arc]], admissible: dict[int
                     reference: Solution | None) -> tuple[Spec, list[str]]:
     """The switching-time stage's arc spec, each arc's value chosen by binary static parameters
     (value = v0 + sum_k b_k (v_k - v0), at most one b_k set): the spec and the binaries' names."""
-    data = arc_spec(spec, arcs, reference).model_dump(mode="json", by_alias=True, exclude_none=True)
+    data = arc_spec(spec, arcs, reference, FREE_ARC_MESH).model_dump(mode="json", by_alias=True, exclude_none=True)
     statics = data.setdefault("static_parameters", {})
     events = data.setdefault("events", {})
     by_name = {ph["name"]: ph for ph in data["phases"]}
