@@ -21,6 +21,12 @@ from .deps import Runtime
 
 HEADERS = {"Cache-Control": "no-cache", "X-Accel-Buffering": "no", "Connection": "keep-alive"}
 
+# One event of a text/event-stream, for the events endpoints' OpenAPI (how OpenAPI tools read
+# such a stream: event by event).
+SSE_EVENT = {"type": "object", "required": ["data"], "properties": {
+    "id": {"type": "string"}, "event": {"type": "string"}, "data": {"type": "string"},
+    "retry": {"type": "string"}}}
+
 
 def resume_from(request: Request, last_event_id: int | None) -> int:
     """The event id to resume after: the ``last_event_id`` query or the ``Last-Event-ID`` header."""

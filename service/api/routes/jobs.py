@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
@@ -15,15 +14,11 @@ from ... import jobs as logic
 from ...errors import Conflict, InvalidRequest, NotFound
 from ...store import TERMINAL, IdempotencyConflict
 from ..deps import Runtime, errors, rate_limit, runtime, tenant
-from ..sse import event_stream
+from ..pagination import page, uncursor
+from ..sse import SSE_EVENT, event_stream
 from ..schemas import Job, JobPage, JobRequest, JobStatus, Samples
 
 router = APIRouter(tags=["jobs"])
-
-# One event of a text/event-stream (how OpenAPI tools read such a stream: event by event).
-SSE_EVENT = {"type": "object", "required": ["data"], "properties": {
-    "id": {"type": "string"}, "event": {"type": "string"}, "data": {"type": "string"},
-    "retry": {"type": "string"}}}
 
 JobId = Annotated[str, P(max_length=64, description="The job's id.", examples=["0f3c8f0b2f6e4a7e9d1c3b5a79e8d6c4"])]
 
@@ -86,21 +81,6 @@ def _replayed(rt: Runtime, who: str, key: str, raw: dict[str, Any], response: Re
     return logic.resource(old)
 
 
-def _cursor(seq: int) -> str:
-    return base64.urlsafe_b64encode(f"s{seq}".encode()).decode().rstrip("=")
-
-
-def _uncursor(text: str) -> int:
-    try:
-        raw = base64.urlsafe_b64decode(text + "=" * (-len(text) % 4)).decode()
-        if not raw.startswith("s") or not raw[1:].isdigit():
-            raise ValueError
-        return int(raw[1:])
-    except ValueError:
-        raise InvalidRequest("invalid cursor", errors=[{"path": "query.cursor", "message": "not a cursor this "
-                                                        "service gave out"}]) from None
-
-
 @router.get("/jobs", response_model=JobPage, summary="List jobs, newest first",
             description="Filters combine with AND; `status` may be repeated. Pages are cut by `cursor`.",
             responses=errors(422))
@@ -112,7 +92,7 @@ def list_jobs(request: Request, who: str = Depends(tenant),
               limit: Annotated[int, Query(ge=1, le=200)] = 50,
               cursor: Annotated[str | None, Query(max_length=100)] = None) -> dict[str, Any]:
     rt = runtime(request)
-    before = _uncursor(cursor) if cursor else None
+    before = uncursor(cursor) if cursor else None
 
     def ts(d: datetime | None) -> float | None:
         if d is None:
@@ -125,14 +105,7 @@ def list_jobs(request: Request, who: str = Depends(tenant),
     rows, nxt = rt.store.list_jobs(who, status=list(status) if status else None, problem=problem,
                                    created_after=ts(created_after), created_before=ts(created_before),
                                    before_seq=before, limit=limit)
-    page: dict[str, Any] = {"items": [logic.resource(r) for r in rows], "next_cursor": None, "next": None}
-    if nxt is not None:
-        page["next_cursor"] = _cursor(nxt)
-        from urllib.parse import urlencode
-
-        query = [(k, v) for k, v in request.query_params.multi_items() if k != "cursor"]
-        page["next"] = "/jobs?" + urlencode(query + [("cursor", page["next_cursor"])])
-    return page
+    return page(request, "/jobs", [logic.resource(r) for r in rows], nxt)
 
 
 @router.get("/jobs/{job_id}", response_model=Job, summary="A job: state, timestamps, live progress, result",

@@ -19,8 +19,8 @@ from ...store import TERMINAL
 from ...store import sweeps as sw
 from ..deps import Runtime, errors, rate_limit, runtime, tenant
 from ..schemas import PROBLEM_NAME, JobStatus
-from ..sse import event_stream, resume_from
-from .jobs import SSE_EVENT, _cursor, _uncursor
+from ..pagination import page, uncursor
+from ..sse import SSE_EVENT, event_stream, resume_from
 
 router = APIRouter(tags=["sweeps"])
 
@@ -162,15 +162,8 @@ def list_sweeps(request: Request, who: str = Depends(tenant),
                 cursor: Annotated[str | None, Query(max_length=100)] = None) -> dict[str, Any]:
     rt = runtime(request)
     rows, nxt = sw.list_sweeps(rt.store, who, status=list(status) if status else None, problem=problem,
-                               before_unit_seq=_uncursor(cursor) if cursor else None, limit=limit)
-    page: dict[str, Any] = {"items": [logic.resource(r) for r in rows], "next_cursor": None, "next": None}
-    if nxt is not None:
-        from urllib.parse import urlencode
-
-        page["next_cursor"] = _cursor(nxt)
-        query = [(k, v) for k, v in request.query_params.multi_items() if k != "cursor"]
-        page["next"] = "/sweeps?" + urlencode(query + [("cursor", page["next_cursor"])])
-    return page
+                               before_unit_seq=uncursor(cursor) if cursor else None, limit=limit)
+    return page(request, "/sweeps", [logic.resource(r) for r in rows], nxt)
 
 
 @router.get("/sweeps/{sweep_id}", summary="A sweep: its members, their states and the summary table",
