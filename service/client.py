@@ -20,6 +20,7 @@ from typing import Any, Callable, Iterator, Literal, Mapping, Sequence
 
 import httpx
 
+from .api.routes.sweeps import SweepPage
 from .api.schemas import ClosedLoopCase, Job, JobPage, ProblemDetail, ProblemSummary
 
 TERMINAL = ("succeeded", "failed", "cancelled")
@@ -126,13 +127,8 @@ class Client:
 
     def list(self, *, status: Sequence[str] | None = None, problem: str | None = None, limit: int = 50,
              cursor: str | None = None) -> JobPage:
-        params: list[tuple[str, Any]] = [("limit", limit)]
-        params += [("status", s) for s in status or []]
-        if problem:
-            params.append(("problem", problem))
-        if cursor:
-            params.append(("cursor", cursor))
-        return JobPage.model_validate(self._get("/jobs", params=params).json())
+        """A page of jobs, newest first; pass the page's ``next_cursor`` as ``cursor`` for the next one."""
+        return JobPage.model_validate(self._get("/jobs", params=_listing(status, problem, limit, cursor)).json())
 
     def cancel(self, job_id: str) -> Job:
         return Job.model_validate(self._check(self.http.post(f"/jobs/{job_id}/cancel")).json())
@@ -227,6 +223,12 @@ class Client:
             body["priority"] = priority
         return self._check(self.http.post("/sweeps", json=body)).json()
 
+    def list_sweeps(self, *, status: Sequence[str] | None = None, problem: str | None = None, limit: int = 50,
+                    cursor: str | None = None) -> SweepPage:
+        """A page of sweeps, newest first, each with its members' ``counts`` by state (not the members:
+        :meth:`sweep` has them); pass the page's ``next_cursor`` as ``cursor`` for the next one."""
+        return SweepPage.model_validate(self._get("/sweeps", params=_listing(status, problem, limit, cursor)).json())
+
     def sweep(self, sweep_id: str) -> dict[str, Any]:
         """The sweep: members, their states, and ``summary`` (columns and rows)."""
         return self._get(f"/sweeps/{sweep_id}").json()
@@ -253,6 +255,18 @@ class Client:
             if deadline is not None and time.monotonic() > deadline:
                 raise TimeoutError(f"sweep {sweep_id} still {sweep['status']} after {timeout} s")
             time.sleep(poll)
+
+
+def _listing(status: Sequence[str] | None, problem: str | None, limit: int,
+             cursor: str | None) -> list[tuple[str, Any]]:
+    """The query of a listing (GET /jobs, GET /sweeps): ``status`` repeated, the others once."""
+    params: list[tuple[str, Any]] = [("limit", limit)]
+    params += [("status", s) for s in status or []]
+    if problem:
+        params.append(("problem", problem))
+    if cursor:
+        params.append(("cursor", cursor))
+    return params
 
 
 def _parse_sse(lines: Iterator[str]) -> Iterator[Event]:

@@ -99,3 +99,28 @@ def test_cli_submit_reports_invalid_input(server, tmp_path):
 
     r = costate("status", "0" * 32, "--server", server.url)
     assert r.returncode == 2 and "404" in r.stderr
+
+
+def test_client_lists_sweeps_in_cursor_pages(make_server):
+    """No workers: the sweeps stay queued (one is cancelled), so the listing is known exactly."""
+    from service.api.routes.sweeps import SweepPage
+
+    srv = make_server(workers=0).start()
+    with Client(srv.url) as c:
+        made = [c.submit_sweep("brachistochrone", {"xf": [1.0, 2.0, 3.0][:k]})["id"] for k in (1, 2, 3)]
+        bunt = c.submit_sweep("bunt", {"W": [0.0, 1.0]})["id"]
+        c.cancel_sweep(made[1])
+        newest_first = [bunt, *made[::-1]]
+        first = c.list_sweeps(limit=3)
+        assert isinstance(first, SweepPage) and len(first.items) == 3 and first.next_cursor
+        last = c.list_sweeps(limit=3, cursor=first.next_cursor)
+        assert last.next_cursor is None and last.next is None
+        seen = first.items + last.items
+        assert [s.id for s in seen] == newest_first
+        assert [s.counts for s in seen] == [{"queued": 2}, {"queued": 3}, {"cancelled": 2}, {"queued": 1}]
+        assert seen[0].grid == {"W": [0.0, 1.0]} and seen[0].problem == "bunt"
+        assert [s.id for s in c.list_sweeps(status=["cancelled"]).items] == [made[1]]
+        assert [s.id for s in c.list_sweeps(status=["queued"], problem="brachistochrone").items] == [made[2], made[0]]
+        with pytest.raises(ApiError) as info:
+            c.list_sweeps(cursor="not-a-cursor")
+        assert info.value.status == 422 and info.value.errors[0]["path"] == "query.cursor"
