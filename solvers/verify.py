@@ -134,7 +134,7 @@ def _samples(pm, ps: PhaseSolution, samples: int) -> tuple[np.ndarray, np.ndarra
         X[:, ks, :] = Xn[:, idx] @ Ms.T
         if Un.shape[0]:
             U[:, ks, :] = Un[:, idx[:, :n]] @ Mc.T
-    return t, X.reshape(Xn.shape[0], -1), U.reshape(Un.shape[0], -1)
+    return t, X.reshape(Xn.shape[0], K * samples), U.reshape(Un.shape[0], K * samples)
 
 
 def _between_nodes(pm, ps: PhaseSolution, b, S, P, samples: int, spec: Spec, index: int):
