@@ -12,9 +12,9 @@ collocation points, and its interpolant between them is no part of the
 solution; verification still reports them.)
 
 Refinement per interval with error ratio ``r = e / tol > 1``: when a bound or
-constraint is what fails, halve the interval (a junction); otherwise, on a
-smooth interval (geometrically decaying Legendre coefficients), raise the
-degree by ``ceil(log_n r)`` when it stays within ``max_points`` and the
+constraint is what fails, halve the interval (a junction); otherwise, on a smooth interval
+(geometrically decaying Legendre coefficients), raise the degree by
+``ceil(log_n r) + 1`` when it stays within ``max_points`` and the
 interval's error did not stall on the previous degree increase, or past the
 degree limit halve it at the largest degree; anything else (an interval that is
 not smooth: a higher degree does not help there, Liu, Hager & Rao) is split into
@@ -39,6 +39,9 @@ from problems.options import MeshOptions
 
 from .transcription import PhaseMesh
 
+#: Degrees added beyond the estimate ceil(log_n r): with none, intervals that end just above
+#: tolerance took one more mesh each (Lotka-Volterra hit the mesh iteration limit; F-8 12 meshes, 10 now).
+DEGREE_MARGIN = 1
 MERGE_BELOW = 1e-3  # merge neighbours whose error ratios are both below this
 
 
@@ -211,7 +214,7 @@ def refine(mesh: PhaseMesh, errors: IntervalErrors, opts: MeshOptions, memo: Ref
             new_pts += [n, n]
             k += 1
             continue
-        p = max(1, math.ceil(math.log(r) / math.log(max(n, 2))))
+        p = max(1, math.ceil(math.log(r) / math.log(max(n, 2)))) + DEGREE_MARGIN
         stalled = (a, b) in memo.raised and r > 0.5 * memo.raised[(a, b)]
         if n + p <= opts.max_points and errors.smooth[k] and not stalled:
             new_fr.append(b)
