@@ -3,9 +3,11 @@ Table 3) through the same live service with 2 workers.
 
     python bench/sweep_speed.py [--repeat 2]                   # prints a table
     python bench/sweep_speed.py --update BENCHMARKS.md        # also rewrites its '## Sweeps' section
+    python bench/sweep_speed.py --in-process [--repeat 2]     # the solver alone, no service
 
-* sweep: ``POST /sweeps`` (one unit of work: continuation, reusing the built NLP, in one solve
-  process on one worker);
+* sweep: ``POST /sweeps`` (one unit of work on one worker: continuation from solved neighbours,
+  warm starts primal and dual, the built NLPs reused; the solve process forks two children for the
+  solves that do not wait on each other);
 * jobs: five ``POST /jobs``, one per W, each a cold solve from the spec's guess; the two workers
   run two at a time.
 
@@ -69,11 +71,46 @@ def run_jobs(c: httpx.Client) -> tuple[float, list[float | None], list[float]]:
             [(done[i]["result"] or {}).get("seconds") or 0.0 for i in ids])
 
 
+def in_process(repeat: int) -> None:
+    """The solver alone, in this process: ``solve_sweep`` with 1 and 2 processes against the five
+    cold solves one after the other (each after ``cache.clear()``), alternating; prints the walls."""
+    from problems import library
+    from solvers import cache, solve
+    from solvers.sweep import solve_sweep
+
+    spec = library.get("bunt")
+    rows: dict[str, list[float]] = {"sweep, 1 process": [], "sweep, 2 processes": [], "5 cold solves": []}
+    for k in range(repeat):
+        for n in (1, 2):
+            cache.clear()
+            t0 = time.perf_counter()
+            members = solve_sweep(spec, [{"W": w} for w in W], processes=n)
+            rows[f"sweep, {n} process" + ("es" if n > 1 else "")].append(time.perf_counter() - t0)
+            print(f"rep {k + 1} sweep/{n}: {rows[list(rows)[n - 1]][-1]:.2f} s, J",
+                  [f"{m.objective:.6g}" for m in members], file=sys.stderr)
+        t0 = time.perf_counter()
+        for w in W:
+            cache.clear()
+            solve(spec, parameters={"W": w})
+        rows["5 cold solves"].append(time.perf_counter() - t0)
+        print(f"rep {k + 1} 5 cold: {rows['5 cold solves'][-1]:.2f} s", file=sys.stderr)
+    for name, v in rows.items():
+        print(f"| {name} | {statistics.median(v):.2f} s | " + ", ".join(f"{x:.2f}" for x in v) + " |")
+    for n in ("sweep, 1 process", "sweep, 2 processes"):
+        r = [c / s for c, s in zip(rows["5 cold solves"], rows[n])]
+        print(f"| 5 cold solves / {n} | {statistics.median(r):.2f}x | " + ", ".join(f"{x:.2f}" for x in r) + " |")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--update", metavar="BENCHMARKS.md", help="rewrite the '## Sweeps' section of this file")
+    ap.add_argument("--in-process", action="store_true",
+                    help="no service: the solver's sweep (1 and 2 processes) against five cold solves in a row")
     args = ap.parse_args()
+    if args.in_process:
+        in_process(args.repeat)
+        return 0
     load = os.getloadavg()[0]
     sweeps, jobs, job_solve = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
@@ -113,11 +150,14 @@ def main() -> int:
     if args.update:
         body = (f"`python bench/sweep_speed.py --repeat {args.repeat}` on {datetime.now().date()}: {machine()}. "
                 "One real `costate serve` with 2 workers over loopback HTTP. The sweep is one unit of work "
-                "(one solve process, members by continuation from solved neighbours, the sweep ends also "
-                "re-solved from the spec's guess, improvements propagated: `solvers/sweep.py`); the five jobs "
+                "on one worker (members by continuation from solved neighbours, warm-started primal and "
+                "dual from the neighbour's NLP point on its final mesh, the sweep ends also re-solved from "
+                "the spec's guess, improvements propagated: `solvers/sweep.py`; the solves that do not "
+                "wait on each other run in two processes forked by the unit's solve process); the five jobs "
                 "are cold solves from the spec's guess, two at a time. Medians of "
-                f"{args.repeat} alternating repetition(s); load average {load:.1f} when the run started "
-                "(the machine is shared).\n\n" + table + "\n\n"
+                f"{args.repeat} alternating repetition(s) (per-repetition ratios: "
+                + ", ".join(f"{a / b:.2f}" for a, b in zip(jobs, sweeps)) + f"); load average {load:.1f} when "
+                "the run started (the machine is shared).\n\n" + table + "\n\n"
                 "Objectives of the last repetition (Table 3 prints J = 2.32, 3.31, 4.02, 4.71, 5.37 e5):\n\n" + jt
                 + "\n\nThe issue asks for >= 3x; the ratio above is what this machine gives.")
         update_section(Path(args.update), body)
