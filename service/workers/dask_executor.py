@@ -19,6 +19,8 @@ How a job travels (the store stays the source of truth):
   this attempt, so it puts the job back in the queue (counted as an attempt; after
   ``max_attempts`` runs the job fails), and the API side claims it afresh.  When the cluster
   gives up on the task (``KilledWorker``) or the task raises, the API side does the same.
+* No solve log (the worker's log directory cannot be written): the task queues the job again
+  likewise; after ``max_attempts`` the job fails with error type ``log``, as on the local pool.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from typing import Any
 
 from ..store import Store
 from .executor import Executor
-from .worker import Worker, WorkerConfig
+from .worker import LogUnavailable, Worker, WorkerConfig
 
 log = logging.getLogger("costate.dask")
 
@@ -95,13 +97,9 @@ def run_job_task(cfg: WorkerConfig, job: dict[str, Any], owner: str, event_name:
             return "lost"  # re-queued or cancelled meanwhile
         if store.solve_pid(job_id) is not None:
             # This attempt ran before, on a worker that died: count it and queue the job again.
-            if job["attempts"] >= max_attempts:
-                store.finish(seq, owner, "failed", error={
-                    "type": "orphaned", "message": f"its Dask worker died during attempt {job['attempts']} "
-                                                   f"of {max_attempts}; not retried"})
-                return "failed"
-            store.requeue(seq, owner, "re-queued: its Dask worker died", count_attempt=True)
-            return "requeued"
+            return _again_or_fail(store, job, owner, max_attempts, "orphaned",
+                                  f"its Dask worker died during attempt {job['attempts']} of {max_attempts}",
+                                  "re-queued: its Dask worker died")
     finally:
         store.close()
 
@@ -120,16 +118,33 @@ def run_job_task(cfg: WorkerConfig, job: dict[str, Any], owner: str, event_name:
         if cfg.fork_server:
             with _zygote_lock:
                 worker.zygote = _zygotes.get(tid)
-        child = worker.new_child()
-        if cfg.fork_server:
-            with _zygote_lock:
-                _zygotes[tid] = worker.zygote  # kept for the next job of this thread
+        try:
+            child = worker.new_child()
+        except LogUnavailable as err:
+            # This machine cannot hold the solve's log: another worker may; after the last attempt
+            # the job fails with the log as its cause (as on the local pool), not as a failed task.
+            return _again_or_fail(worker.store, job, owner, max_attempts, "log", str(err), f"re-queued: {err}")
+        finally:
+            if cfg.fork_server:
+                with _zygote_lock:
+                    _zygotes[tid] = worker.zygote  # kept for the next job of this thread
         worker.run_job(job, child)
         status = worker.store.control(seq, owner)
         return "done" if not status[0] else "running?"
     finally:
         done.set()
         worker.store.close()
+
+
+def _again_or_fail(store: Store, job: dict[str, Any], owner: str, max_attempts: int, kind: str, why: str,
+                   reason: str) -> str:
+    """An attempt that could not run its solve: the job is queued again (the attempt counted), or,
+    after ``max_attempts``, failed with ``kind`` and ``why`` as its error."""
+    if job["attempts"] >= max_attempts:
+        store.finish(job["seq"], owner, "failed", error={"type": kind, "message": f"{why}; not retried"})
+        return "failed"
+    store.requeue(job["seq"], owner, reason, count_attempt=True)
+    return "requeued"
 
 
 # ------------------------------------------------------------------- API side

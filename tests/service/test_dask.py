@@ -70,14 +70,14 @@ def ancestor_in(pid: int, candidates: dict[int, int]) -> int | None:
 
 
 class Cluster:
-    def __init__(self, tmp: Path):
+    def __init__(self, tmp: Path, env: dict[str, str] | None = None):
         self.tmp = tmp
         self.port = free_port()
         self.address = f"tcp://127.0.0.1:{self.port}"
         self.procs: list[subprocess.Popen] = []
         self.workers: list[subprocess.Popen] = []
         self.env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-                    "COSTATE_LOG_LEVEL": "warning"}
+                    "COSTATE_LOG_LEVEL": "warning", **(env or {})}
 
     def _start(self, args: list[str], name: str) -> subprocess.Popen:
         log = open(self.tmp / f"{name}.log", "ab")
@@ -318,3 +318,31 @@ def test_retries_are_bounded_by_max_attempts(make_server, cluster, tmp_path):
         # The surviving worker takes new jobs.
         nxt = c.post("/jobs", json={"problem": "brachistochrone"}).json()["id"]
         assert wait_for(c, nxt, timeout=120)["status"] == "succeeded"
+
+
+def test_a_missing_solve_log_fails_the_job_as_log(make_server, tmp_path):
+    """A Dask worker whose solve logs cannot be created (``costate-dask-logs`` in its temp directory
+    is a file): each attempt is queued again, the last fails the job with the log as its cause
+    (type ``log``, not a failed task); once the directory can be made, jobs run again."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    blocker = tmp / "costate-dask-logs"
+    blocker.write_text("a file where the log directory would be\n")
+    cluster = Cluster(tmp_path, env={"TMPDIR": str(tmp)})
+    try:
+        cluster.start(workers=1)
+        srv = make_server(data_dir=tmp_path / "data", workers=0, env={"COSTATE_MAX_ATTEMPTS": "2"},
+                          args=["--executor", f"dask://127.0.0.1:{cluster.port}"]).start(timeout=60)
+        with srv.client() as c:
+            job_id = c.post("/jobs", json={"problem": "brachistochrone"}).json()["id"]
+            job = wait_for(c, job_id, timeout=120)
+            assert job["status"] == "failed" and job["attempts"] == 2, job
+            err = job["error"]
+            assert err["type"] == "log" and "solve log" in err["message"] and str(blocker) in err["message"], err
+            reasons = [e["data"].get("reason", "") for e in read_events(c, job_id) if e["event"] == "state"]
+            assert any(r.startswith("re-queued: the solve log") for r in reasons), reasons
+            blocker.unlink()
+            nxt = c.post("/jobs", json={"problem": "brachistochrone"}).json()["id"]
+            assert wait_for(c, nxt, timeout=120)["status"] == "succeeded"
+    finally:
+        cluster.stop()
