@@ -39,7 +39,8 @@ DURATION_BUCKETS = (0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 300.0, 1800
 # Columns a job listing needs (not the spec, which may be large).
 _SUMMARY = [jobs.c[n] for n in ("seq", "id", "tenant", "problem", "source", "parameters", "options", "priority",
                                 "status", "created_at", "updated_at", "started_at", "finished_at", "attempts",
-                                "cancel_requested", "progress", "result", "error", "sweep_id", "sweep_index")]
+                                "cancel_requested", "progress", "result", "error", "sweep_id", "sweep_index",
+                                "closed_loop", "warm_start")]
 
 
 def dumps(value: Any) -> str:
@@ -91,7 +92,7 @@ def make_engine(url: str) -> Engine:
 
 def _row(row: Any) -> dict[str, Any]:
     out = dict(row._mapping)
-    for key in ("spec", "parameters", "options", "progress", "result", "error"):
+    for key in ("spec", "parameters", "options", "closed_loop", "progress", "result", "error"):
         if key in out and isinstance(out[key], str):
             out[key] = json.loads(out[key])
     if "cancel_requested" in out:
@@ -129,8 +130,9 @@ class Store:
             with conn.begin():
                 yield conn
 
-    def migrate(self) -> None:
-        """Bring the schema to the newest revision (alembic, scripts inside this package)."""
+    def migrate(self, revision: str = "head") -> None:
+        """Bring the schema to the newest revision, or to ``revision`` (alembic, scripts inside
+        this package; an older revision is how tests make a database of an earlier release)."""
         import logging
 
         from alembic import command
@@ -142,7 +144,7 @@ class Store:
         cfg.set_main_option("script_location", str(Path(__file__).parent / "migrations"))
         with self.write() as conn:
             cfg.attributes["connection"] = conn
-            command.upgrade(cfg, "head")
+            command.upgrade(cfg, revision)
 
     def revision(self) -> str | None:
         import logging
@@ -173,9 +175,16 @@ class Store:
     # ------------------------------------------------------------- API side
     def create_job(self, *, tenant: str, problem: str, source: str, spec: Mapping[str, Any],
                    parameters: Mapping[str, Any], options: Mapping[str, Any], priority: int = 0,
-                   idempotency_key: str | None = None, request_hash: str | None = None) -> tuple[dict[str, Any], bool]:
+                   idempotency_key: str | None = None, request_hash: str | None = None,
+                   closed_loop: Mapping[str, Any] | None = None,
+                   warm_start: str | None = None) -> tuple[dict[str, Any], bool]:
         """Insert a queued job, committed before this returns.  ``(job, created)``;
-        with an idempotency key seen before, the earlier job and ``False``."""
+        with an idempotency key seen before, the earlier job and ``False``.
+
+        ``closed_loop`` makes it a closed-loop job; ``warm_start`` names a job of the same tenant
+        whose solution starts this one: checked here, in the transaction that inserts the job
+        (:class:`~service.errors.NotFound` when there is no such job for this tenant,
+        :class:`~service.errors.Conflict` when it has no solution)."""
         now = time.time()
         try:
             with self.write() as conn:
@@ -183,11 +192,15 @@ class Store:
                     old = self._by_key(conn, tenant, idempotency_key)
                     if old is not None:
                         return self._replay(old, request_hash), False
+                if warm_start is not None:
+                    self._check_warm_start(conn, tenant, warm_start)
                 res = conn.execute(insert(jobs).values(
                     id=uuid.uuid4().hex, tenant=tenant, problem=problem, source=source, spec=dumps(dict(spec)),
                     parameters=dumps(dict(parameters)), options=dumps(dict(options)), priority=priority,
                     status=QUEUED, created_at=now, updated_at=now, attempts=0, cancel_requested=False,
-                    idempotency_key=idempotency_key, request_hash=request_hash))
+                    idempotency_key=idempotency_key, request_hash=request_hash,
+                    closed_loop=dumps(dict(closed_loop)) if closed_loop is not None else None,
+                    warm_start=warm_start))
                 seq = int(res.inserted_primary_key[0])
                 self._event(conn, seq, "state", {"status": QUEUED}, now)
                 job = self._get(conn, seq)
@@ -200,6 +213,32 @@ class Store:
             if old is None:
                 raise
             return self._replay(old, request_hash), False
+
+    @staticmethod
+    def _check_warm_start(conn: Connection, tenant: str, job_id: str) -> None:
+        from ..errors import Conflict, NotFound
+
+        row = conn.execute(select(jobs.c.seq, jobs.c.status).where(jobs.c.id == job_id,
+                                                                   jobs.c.tenant == tenant)).first()
+        if row is None:  # another tenant's job is as unknown as one that never was
+            raise NotFound(f"no job {job_id} to warm start from",
+                           errors=[{"path": "warm_start", "message": f"no job '{job_id}'"}])
+        has = conn.execute(select(documents.c.job_seq).where(documents.c.job_seq == row.seq,
+                                                             documents.c.kind == "final")).first()
+        if row.status != SUCCEEDED or has is None:
+            why = "it has not finished yet" if row.status in (QUEUED, RUNNING) else f"it ended {row.status}"
+            raise Conflict(f"job {job_id} has no solution to warm start from: {why}",
+                           errors=[{"path": "warm_start", "message": f"job '{job_id}' has no solution ({why})"}])
+
+    def warm_start_document(self, job: Mapping[str, Any]) -> str | None:
+        """The final solution document of the job that warm-starts ``job`` (same tenant), if any."""
+        if not job.get("warm_start"):
+            return None
+        with self.read() as conn:
+            row = conn.execute(select(documents.c.body).select_from(documents.join(jobs))
+                               .where(jobs.c.id == job["warm_start"], jobs.c.tenant == job["tenant"],
+                                      documents.c.kind == "final")).first()
+        return row.body if row else None
 
     @staticmethod
     def _by_key(conn: Connection, tenant: str, key: str) -> dict[str, Any] | None:

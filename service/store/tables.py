@@ -42,6 +42,10 @@ jobs = Table(
     # members also their index in the sweep, and are never claimed on their own.
     Column("sweep_id", String(32)),
     Column("sweep_index", Integer),
+    # Closed loops and warm starts (0003): a closed-loop job's validated loop (JSON; NULL for a
+    # plain solve) and the id of the job whose solution warm-starts this one.
+    Column("closed_loop", Text),
+    Column("warm_start", String(32)),
     UniqueConstraint("tenant", "idempotency_key", name="uq_jobs_tenant_idempotency_key"),
     Index("ix_jobs_queue", "status", "priority", "seq"),
     Index("ix_jobs_tenant_seq", "tenant", "seq"),

@@ -57,10 +57,77 @@ def store(request, tmp_path: Path):
 
 
 def test_migrations_create_the_schema_and_are_idempotent(store: Store):
-    assert store.revision() == "0002"
+    assert store.revision() == "0003"
     store.migrate()  # a second start changes nothing
-    assert store.revision() == "0002"
+    assert store.revision() == "0003"
     assert store.counts() == {"queued": 0, "running": 0, "succeeded": 0, "failed": 0, "cancelled": 0}
+
+
+def test_upgrade_moves_a_closed_loop_out_of_the_options_of_an_existing_database(tmp_path: Path):
+    """A database file made at revision 0002, when a closed-loop job kept its loop in its options."""
+    import json
+
+    path = tmp_path / "old.sqlite"
+    old = Store(f"sqlite:///{path}")
+    old.migrate("0002")
+    assert old.revision() == "0002"
+    loop = {"period": 2.0, "controller": {"kind": "ocp", "horizon": {"kind": "receding", "length": 20.0}}}
+    rows = [("a" * 32, {"mesh": {"tolerance": 1e-6}, "closed_loop": loop}), ("b" * 32, {"mesh": {"tolerance": 1e-7}})]
+    with old.write() as conn:  # the columns of revision 0002 only
+        columns = [r[1] for r in conn.exec_driver_sql("PRAGMA table_info(jobs)")]
+        assert "sweep_id" in columns and "closed_loop" not in columns and "warm_start" not in columns
+        for job_id, options in rows:
+            conn.exec_driver_sql(
+                "INSERT INTO jobs (id, tenant, problem, source, spec, parameters, options, priority, status, "
+                "created_at, updated_at, attempts, cancel_requested) "
+                "VALUES (?, '', 'p', 'library', '{}', '{}', ?, 0, 'succeeded', 1.0, 1.0, 1, 0)",
+                (job_id, json.dumps(options)))
+    old.close()
+
+    new = Store(f"sqlite:///{path}")
+    new.migrate()
+    assert new.revision() == "0003"
+    looped, plain = new.get_job("a" * 32, ""), new.get_job("b" * 32, "")
+    assert looped["closed_loop"] == loop and looped["options"] == {"mesh": {"tolerance": 1e-6}}
+    assert plain["closed_loop"] is None and plain["options"] == {"mesh": {"tolerance": 1e-7}}
+    assert looped["warm_start"] is None
+    new.close()
+
+
+def test_a_job_keeps_its_closed_loop_apart_from_its_options(store: Store):
+    loop = {"period": 0.5, "plant": {"noise": {"seed": 3}}}
+    job = _job(store, closed_loop=loop)
+    assert job["closed_loop"] == loop and job["options"] == {}
+    assert store.get_job(job["id"], "")["closed_loop"] == loop
+    claimed = store.claim("h/1/0", 30)
+    assert claimed["closed_loop"] == loop and claimed["options"] == {}
+    assert _job(store)["closed_loop"] is None
+
+
+def test_a_warm_start_names_a_solved_job_of_the_same_tenant(store: Store):
+    from service.errors import Conflict, NotFound
+
+    first = _job(store, tenant="t1")
+    with pytest.raises(Conflict) as queued:  # no solution yet
+        _job(store, tenant="t1", warm_start=first["id"])
+    assert queued.value.errors[0]["path"] == "warm_start" and "not finished" in queued.value.errors[0]["message"]
+    claimed = store.claim("h/1/0", 30)
+    assert store.finish(claimed["seq"], "h/1/0", "succeeded", document='{"status":"optimal"}')
+    for tenant, wanted in (("t2", "t1"), ("t1", "f" * 32)):  # another tenant's job; no such job
+        with pytest.raises(NotFound) as unknown:
+            _job(store, tenant=tenant, warm_start=first["id"] if wanted == "t1" else wanted)
+        assert unknown.value.errors[0]["path"] == "warm_start"
+    second = _job(store, tenant="t1", warm_start=first["id"])
+    assert second["warm_start"] == first["id"]
+    assert store.warm_start_document(second) == '{"status":"optimal"}'
+    failed = _job(store, tenant="t1")
+    assert store.claim("h/1/0", 30)["id"] == second["id"]
+    claimed = store.claim("h/1/0", 30)
+    assert claimed["id"] == failed["id"]
+    store.finish(claimed["seq"], "h/1/0", "failed", document='{"status":"failed"}')
+    with pytest.raises(Conflict) as bad:
+        _job(store, tenant="t1", warm_start=failed["id"])
+    assert "ended failed" in bad.value.errors[0]["message"]
 
 
 def test_sqlite_runs_in_wal_mode(tmp_path: Path):
