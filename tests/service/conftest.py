@@ -1,4 +1,5 @@
-"""Fixtures of the service tests: a real ``costate serve`` in a subprocess, on a free port.
+"""Fixtures of the service tests: a real ``costate serve`` in a subprocess, on a free port
+(``svc_helpers.server_pool``), and a fresh PostgreSQL database.
 
 Tests marked ``solve`` run real solves through the service (no solver stand-ins);
 ``pytest tests/service -m "not solve"`` runs the rest in seconds.
@@ -11,39 +12,24 @@ from typing import Any, Iterator
 
 import pytest
 
-from svc_helpers import Server
-
-
-def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line("markers", "solve: runs real solves through the service (solvers.solve)")
+from svc_helpers import Server, postgres_database, server_pool
 
 
 @pytest.fixture
 def make_server(tmp_path: Path) -> Iterator[Any]:
-    servers: list[Server] = []
-
-    def make(**kw: Any) -> Server:
-        s = Server(kw.pop("data_dir", tmp_path / "data"), **kw)
-        servers.append(s)
-        return s
-
-    yield make
-    for s in servers:
-        try:
-            s.stop(timeout=20)
-        except Exception:
-            pass
-        s.kill()  # leftovers of the group
+    with server_pool(tmp_path / "data") as make:
+        yield make
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     """One server with 2 workers, shared by a module's tests."""
-    s = Server(tmp_path_factory.mktemp("service") / "data", workers=2).start()
-    yield s
-    try:
-        s.stop(timeout=20)
-    finally:
-        s.kill()
+    with server_pool(tmp_path_factory.mktemp("service") / "data") as make:
+        yield make(workers=2).start()
 
 
+@pytest.fixture
+def pg_db() -> Iterator[tuple[str, str]]:
+    """A PostgreSQL database for this test, dropped after it: ``(name, SQLAlchemy URL)``."""
+    with postgres_database("costate_svc") as db:
+        yield db

@@ -1,5 +1,6 @@
-"""Helpers of the service tests: a real ``costate serve`` in a subprocess, on a free port,
-and readers of a job's state and events."""
+"""Helpers of the service tests (and of tests/reliability): a real ``costate serve`` in a
+subprocess, on a free port; a pool of them torn down after a test; a fresh PostgreSQL database;
+readers of a job's state and events."""
 
 from __future__ import annotations
 
@@ -10,10 +11,13 @@ import socket
 import subprocess
 import sys
 import time
+import uuid
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Iterator
 
 import httpx
+import pytest
 
 TERMINAL = ("succeeded", "failed", "cancelled")
 
@@ -96,6 +100,60 @@ class Server:
 
     def client(self, **kw: Any) -> httpx.Client:
         return httpx.Client(base_url=self.url, timeout=30, **kw)
+
+
+@contextmanager
+def server_pool(data_dir: Path) -> Iterator[Callable[..., Server]]:
+    """``make(**kw)``: a :class:`Server` (not started; in ``data_dir`` unless ``data_dir=`` is given).
+    At the end every server made is stopped and its process group killed, whatever became of it."""
+    servers: list[Server] = []
+
+    def make(**kw: Any) -> Server:
+        s = Server(kw.pop("data_dir", data_dir), **kw)
+        servers.append(s)
+        return s
+
+    try:
+        yield make
+    finally:
+        for s in servers:
+            try:
+                s.stop(timeout=20)
+            except Exception:  # it would not stop: killed below
+                pass
+            s.kill()  # leftovers of the group
+
+
+PG_ADMIN = "host=127.0.0.1 port=5432 user=postgres dbname=postgres connect_timeout=3"
+
+
+def _pg_unavailable(reason: str) -> None:
+    if os.environ.get("CI", "").lower() == "true":
+        pytest.fail(f"CI=true but PostgreSQL is not usable: {reason}")
+    pytest.skip(reason)
+
+
+@contextmanager
+def postgres_database(prefix: str) -> Iterator[tuple[str, str]]:
+    """A PostgreSQL database made for one test on 127.0.0.1:5432 and dropped after it: its name and
+    its SQLAlchemy URL.  Without PostgreSQL the test is skipped, except under CI (``CI=true``),
+    where it fails."""
+    try:
+        import psycopg
+    except ImportError:
+        _pg_unavailable("psycopg is not installed (pip install -e '.[postgres]')")
+    try:
+        psycopg.connect(PG_ADMIN, autocommit=True).close()
+    except Exception as err:
+        _pg_unavailable(f"no PostgreSQL on 127.0.0.1:5432 ({err})")
+    db = f"{prefix}_{uuid.uuid4().hex[:10]}"
+    with psycopg.connect(PG_ADMIN, autocommit=True) as c:
+        c.execute(f'CREATE DATABASE "{db}"')
+    try:
+        yield db, f"postgresql+psycopg://postgres@127.0.0.1:5432/{db}"
+    finally:
+        with psycopg.connect(PG_ADMIN, autocommit=True) as c:
+            c.execute(f'DROP DATABASE "{db}" WITH (FORCE)')
 
 
 def wait_for(client: httpx.Client, job_id: str, statuses: tuple[str, ...] = TERMINAL, timeout: float = 120.0,

@@ -270,35 +270,17 @@ def test_executor_setting_and_an_unreachable_scheduler(tmp_path):
         ex.stop()
 
 
-def test_dask_with_postgresql(make_server, cluster, tmp_path):
+def test_dask_with_postgresql(pg_db, make_server, cluster, tmp_path):
     """The multi-machine layout: the tasks write to PostgreSQL, as workers on other machines would."""
-    import uuid
-
-    psycopg = pytest.importorskip("psycopg")
-    admin = "host=127.0.0.1 port=5432 user=postgres dbname=postgres connect_timeout=3"
-    try:
-        psycopg.connect(admin, autocommit=True).close()
-    except Exception as err:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"CI=true but PostgreSQL is not usable: {err}")
-        pytest.skip(f"no PostgreSQL on 127.0.0.1:5432 ({err})")
-    db = f"costate_dask_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(admin, autocommit=True) as c:
-        c.execute(f'CREATE DATABASE "{db}"')
-    try:
-        srv = make_server(data_dir=tmp_path / "pg", workers=0, args=[
-            "--executor", f"dask://127.0.0.1:{cluster.port}",
-            "--database", f"postgresql+psycopg://postgres@127.0.0.1:5432/{db}"]).start(timeout=60)
-        with srv.client() as c:
-            ids = [c.post("/jobs", json={"problem": p}).json()["id"] for p in ("brachistochrone", "bryson-denham")]
-            for job_id in ids:
-                job = wait_for(c, job_id, timeout=180)
-                assert job["status"] == "succeeded" and job["attempts"] == 1, job
-            assert c.get(f"/jobs/{ids[0]}/log").status_code == 200
-        srv.stop()
-    finally:
-        with psycopg.connect(admin, autocommit=True) as c:
-            c.execute(f'DROP DATABASE "{db}" WITH (FORCE)')
+    srv = make_server(data_dir=tmp_path / "pg", workers=0, args=[
+        "--executor", f"dask://127.0.0.1:{cluster.port}", "--database", pg_db[1]]).start(timeout=60)
+    with srv.client() as c:
+        ids = [c.post("/jobs", json={"problem": p}).json()["id"] for p in ("brachistochrone", "bryson-denham")]
+        for job_id in ids:
+            job = wait_for(c, job_id, timeout=180)
+            assert job["status"] == "succeeded" and job["attempts"] == 1, job
+        assert c.get(f"/jobs/{ids[0]}/log").status_code == 200
+    srv.stop()
 
 
 def test_retries_are_bounded_by_max_attempts(make_server, cluster, tmp_path):
