@@ -164,7 +164,8 @@ def cmd_submit(args: argparse.Namespace) -> int:
         try:
             job = client.submit(None if is_case else target, case=target if is_case else None,
                                 closed_loop=closed_loop, parameters=parameters, options=options,
-                                priority=args.priority, idempotency_key=args.idempotency_key)
+                                priority=args.priority, idempotency_key=args.idempotency_key,
+                                **({"warm_start": args.warm_start} if args.warm_start else {}))
         except ApiError as err:
             return _fail(err)
         except Exception as err:  # connection refused and the like
@@ -280,6 +281,8 @@ def register(sub: Any) -> None:
                    help="solver option, dotted (mesh.tolerance=1e-7)")
     p.add_argument("--priority", type=int, default=0, help="higher runs first")
     p.add_argument("--idempotency-key", help="repeat a submission safely")
+    p.add_argument("--warm-start", metavar="JOB_ID", help="start from the solution of an earlier job of yours "
+                                                        "(the same problem with other parameters)")
     p.add_argument("--wait", action="store_true", help="follow the job's progress until it ends")
     p.add_argument("--open", action="store_true", help="open the job's 3D viewer in a web browser")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

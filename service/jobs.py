@@ -19,9 +19,6 @@ from pydantic import ValidationError
 from .errors import InvalidRequest, InvalidSpec, NotFound, TooLarge
 
 MAX_SAMPLES = 100_000
-# A closed-loop job keeps its validated loop under this key of its stored options: the options
-# travel with the job to its solve process, which takes the loop out before the solver sees them.
-CLOSED_LOOP = "closed_loop"
 
 
 # ------------------------------------------------------------------ requests
@@ -33,6 +30,8 @@ class Prepared:
     parameters: dict[str, float]
     options: dict[str, Any]  # fully resolved: what the solver gets
     request_hash: str
+    closed_loop: dict[str, Any] | None = None  # validated, defaults filled in: a closed-loop job
+    warm_start: str | None = None  # the job whose solution starts this one (the store checks it)
 
 
 def flatten_options(options: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -124,12 +123,14 @@ def prepare(body: Mapping[str, Any], *, max_spec_bytes: int, max_wall_time: floa
         errors.append({"path": "options.limits.wall_time",
                        "message": f"{options['limits']['wall_time']:g} s is more than this service allows "
                                   f"({max_wall_time:g} s)"})
+    warm_start = body.get("warm_start")
+    if warm_start is not None and body.get("closed_loop") is not None:
+        errors.append({"path": "warm_start", "message": "a closed loop starts from its own open-loop solve; "
+                                                        "warm_start is for solve jobs"})
     if errors or spec is None:
         raise InvalidSpec(_count(errors), errors=errors)
-    if loop is not None:
-        options[CLOSED_LOOP] = loop
     return Prepared(problem=spec.name, source=source, spec=spec_doc, parameters=parameters, options=options,
-                    request_hash=request_hash(asked_for))
+                    request_hash=request_hash(asked_for), closed_loop=loop, warm_start=warm_start)
 
 
 def expand_case(body: Mapping[str, Any]) -> Mapping[str, Any]:
@@ -191,12 +192,12 @@ def links(job_id: str) -> dict[str, str]:
 
 def resource(job: Mapping[str, Any]) -> dict[str, Any]:
     """The job as the API shows it."""
-    options = dict(job["options"] or {})
-    loop = options.pop(CLOSED_LOOP, None)
+    loop = job.get("closed_loop")
     return {
         "id": job["id"], "problem": job["problem"], "kind": "solve" if loop is None else "closed-loop",
         "source": job["source"], "status": job["status"], "priority": job["priority"],
-        "parameters": job["parameters"], "options": options, "closed_loop": loop,
+        "parameters": job["parameters"], "options": job["options"] or {}, "closed_loop": loop,
+        "warm_start": job.get("warm_start"),
         "created_at": iso(job["created_at"]), "updated_at": iso(job["updated_at"]),
         "started_at": iso(job["started_at"]), "finished_at": iso(job["finished_at"]),
         "attempts": job["attempts"], "cancel_requested": job["cancel_requested"],

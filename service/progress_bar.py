@@ -13,8 +13,7 @@ class ProgressBar:
     A bar of mesh iterations (the only thing whose total is known) with the
     current NLP state beside it; redrawn at most every 0.1 s on a terminal,
     printed once per mesh iteration otherwise (logs stay readable).  A closed
-    loop's steps (events with ``step`` and ``steps``: a solver's ``step`` event,
-    or the service's ``stage`` event that carries it) turn it into a bar of steps:
+    loop's ``step`` events (in process, or relayed by the service) turn it into a bar of steps:
     ``step 12/20 t=22 | optimal | solve 0.041 s | J 3.2e+01``, printed at most
     once a second (and the last step) when not on a terminal.
     """
@@ -30,16 +29,16 @@ class ProgressBar:
     def update(self, event: Mapping[str, Any]) -> None:
         if not self.enabled:
             return
-        self.state.update({k: v for k, v in event.items() if v is not None})
+        self.state.update({k: v for k, v in event.items() if v is not None and k != "solution"})
         kind = event.get("kind")
         now = time.monotonic()
-        step = event.get("steps") is not None
+        step = kind == "step"
         if self.tty and (kind != "nlp" or now - self.last_draw > 0.1):
             self.stream.write("\r" + self.line() + "\x1b[K")
             self.stream.flush()
             self.last_draw = now
-        elif not self.tty and (kind in ("mesh", "stage") and not step or step and (
-                now - self.last_draw >= 1.0 or event.get("step", 0) + 1 >= event["steps"])):
+        elif not self.tty and (kind in ("mesh", "stage") or step and (
+                now - self.last_draw >= 1.0 or event.get("step", 0) + 1 >= event.get("steps", 0))):
             self.stream.write(self.line() + "\n")
             self.stream.flush()
             self.last_draw = now

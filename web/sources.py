@@ -2,9 +2,10 @@
 
 A :class:`JobSource` follows one job: its spec (for the view hints, bounds and labels), its
 status and progress, and its solution document - the latest mesh iteration's ("live") while
-the job runs, the final one when it ends.  :meth:`JobSource.poll` is cheap when nothing
-happened (the job's events after the last one seen, a short summary row); the document is
-read only when a ``mesh`` or a ``state`` event says it changed.
+the job runs (a closed loop's: its flight so far, which ``step`` events bring now and then),
+the final one when it ends.  :meth:`JobSource.poll` is cheap when nothing happened (the job's
+events after the last one seen, a short summary row); the document is read only when a
+``mesh`` or a ``state`` event, or a ``step`` event with ``live_solution``, says it changed.
 
 A sweep (its own issue) is a list of jobs: its viewer is a :class:`~web.viewer.Viewer` over
 one ``JobSource`` per member.
@@ -98,7 +99,8 @@ class JobSource:
         self.job = job
         self._note(events)
         kinds = {e["kind"] for e in events}
-        if "mesh" in kinds or "state" in kinds or self.body is None or (
+        flight = any(e["kind"] == "step" and e["data"].get("live_solution") for e in events)
+        if "mesh" in kinds or "state" in kinds or flight or self.body is None or (
                 job["status"] in TERMINAL and self.kind != "final"):
             return self._read_document()
         return False
@@ -112,8 +114,8 @@ class JobSource:
             elif e["kind"] == "state" and e["data"].get("status") in ("queued", "running"):
                 self.mesh = None  # a new attempt starts over
                 self.steps = {}
-            elif e["data"].get("steps") is not None and isinstance(e["data"].get("step"), int):
-                self.steps[e["data"]["step"]] = e["data"]  # a closed loop's step (a 'stage' event)
+            elif e["kind"] == "step" and isinstance(e["data"].get("step"), int):
+                self.steps[e["data"]["step"]] = e["data"]  # a closed loop's step
 
     def _read_document(self) -> bool:
         assert self.job is not None
@@ -144,8 +146,8 @@ class JobSource:
 
     @property
     def closed_loop(self) -> dict[str, Any] | None:
-        """A closed-loop job's loop (the service keeps it with the job's options)."""
-        loop = ((self.job or {}).get("options") or {}).get("closed_loop")
+        """A closed-loop job's loop (``None`` for a plain solve)."""
+        loop = (self.job or {}).get("closed_loop")
         return loop if isinstance(loop, dict) else None
 
     # ------------------------------------------------------------ for display
@@ -166,8 +168,10 @@ class JobSource:
             bits.append(f"step {last['step'] + 1} of {last['steps']}{at}")
             if last.get("status"):
                 bits.append(f"last re-solve {md(str(last['status']))}")
-            if self.body is not None:
-                bits.append("shown: the open-loop plan (the flown path comes with the result)")
+            if self.solution is not None and (self.solution.model_extra or {}).get("closed_loop") is not None:
+                bits.append("shown: the flight so far")
+            elif self.body is not None:
+                bits.append("shown: the open-loop plan (the flight so far comes with the next steps)")
             return " · ".join(bits)
         if st == "running":
             if prog.get("stage"):

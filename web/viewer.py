@@ -511,9 +511,11 @@ class Viewer:
         return " · ".join(bits)
 
     def _loop_text(self) -> str:
-        """The loop's figures; while it runs, the steps so far (from the job's step events)."""
+        """The loop's figures; while it runs, the steps so far (from the job's step events) above
+        the figures of the flight so far (its live document, once a step brought one)."""
         src, lv = self.sources[0], self.loop
-        if lv is None:
+        lines: list[str] = []
+        if lv is None or not src.done:
             if not src.steps:
                 return "no steps yet" if not src.done else "no closed-loop result"
             last = src.steps[max(src.steps)]
@@ -522,9 +524,11 @@ class Viewer:
                 e = src.steps[k]
                 rows.append(f"| {k} | {_fmt(e.get('t'))} | {md(str(e.get('status', '-')))} "
                             f"| {_fmt(e.get('solve_seconds'))} | {_fmt(e.get('objective'))} |")
-            return f"steps so far: **{len(src.steps)}** of {last.get('steps')}\n\n" + "\n".join(rows)
+            lines.append(f"steps so far: **{len(src.steps)}** of {last.get('steps')}\n\n" + "\n".join(rows))
+            if lv is None:
+                return lines[0]
         f = lv.figures
-        lines = [self._loop_summary()]
+        lines.append(self._loop_summary())
         if f["tracking"]:
             lines.append("tracking error (rms, flown − open-loop plan): "
                          + " · ".join(f"{md(k)} {_fmt(v)}" for k, v in f["tracking"].items()))

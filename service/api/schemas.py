@@ -56,6 +56,10 @@ class JobRequest(BaseModel):
     options: dict[str, Any] = Field({}, description="Solver options, nested or as dotted keys "
                                                     "({'mesh': {'tolerance': 1e-7}} or {'mesh.tolerance': 1e-7}).")
     priority: int = Field(0, ge=-1000, le=1000, description="Higher runs first; equal priorities in order.")
+    warm_start: str | None = Field(None, min_length=1, max_length=64, description=(
+        "The id of an earlier job of yours that succeeded: its solution (mesh, NLP point and multipliers) "
+        "starts this solve, so the same problem with other parameters re-solves in a few iterations. "
+        "404 when you have no such job, 409 while it has no solution; not for closed-loop jobs."))
 
     @model_validator(mode="after")
     def _one_source(self) -> "JobRequest":
@@ -142,6 +146,7 @@ class Job(BaseModel):
                                                 "request's on top.")
     closed_loop: dict[str, Any] | None = Field(None, description="A closed-loop job's loop, validated, with "
                                                                  "its defaults filled in.")
+    warm_start: str | None = Field(None, description="The job whose solution started this one, if any.")
     created_at: datetime
     updated_at: datetime
     started_at: datetime | None

@@ -4,12 +4,14 @@ Such a process is forked by the worker's fork server (:mod:`service.workers.zygo
 which has Python and the libraries loaded already), or started afresh as
 ``python -m service.workers.solve_process --progress-fd N``.  Either way it exists
 before its job; the worker then writes the job as one JSON line on stdin:
-``{"spec": {...}, "parameters": {...}, "options": {...}}``.  Messages go back as JSON lines on the progress file descriptor:
+``{"spec": {...}, "parameters": {...}, "options": {...}, "closed_loop": {...} | null}`` (options
+are solver options only; a ``closed_loop`` makes it a closed-loop job), with ``"warm_start": {...}``
+(the solution document of the job that starts this one) when there is one, or ``"sweep": {...}``
+for a sweep's unit of work.  Messages go back as JSON lines on the progress file descriptor:
 
 * ``{"kind": "ready"}`` once the imports are done;
-* the solver's progress events (``stage``, ``nlp``, ``mesh``) as they come; a closed-loop
-  job's ``step`` events go as ``stage`` events named ``step k/N`` that carry the step's fields
-  (the worker relays stage events to the job's progress and its event stream);
+* the solver's progress events (``stage``, ``nlp``, ``mesh``, and a closed loop's ``step``) as
+  they come;
 * finally ``{"kind": "result", "solution": {...}}`` or ``{"kind": "error", ...}``.
 
 stdout and stderr (IPOPT's output among them) go to the job's log file.  The
@@ -144,34 +146,26 @@ def run(job: dict[str, Any], channel: Channel):
     from problems import validate
 
     spec = validate(job["spec"])
-    options = dict(job.get("options") or {})
-    loop = options.pop("closed_loop", None)  # service.jobs.CLOSED_LOOP: a closed-loop job
+    options = job.get("options") or None
+    parameters = job.get("parameters") or None
 
     def progress(event: dict[str, Any]) -> None:
         try:
-            channel.send(as_message(event))
+            channel.send(event)
         except BrokenPipeError:
             os._exit(70)  # the worker is gone: nobody wants this result
 
-    parameters = job.get("parameters") or None
-    if loop is not None:
+    if job.get("closed_loop") is not None:
         from problems.closed_loop import validate_closed_loop
         from solvers.closed_loop import run_closed_loop
 
-        return run_closed_loop(spec, validate_closed_loop(loop, spec), parameters=parameters,
-                               options=options or None, progress=progress)
+        return run_closed_loop(spec, validate_closed_loop(job["closed_loop"], spec), parameters=parameters,
+                               options=options, progress=progress)
+    from problems import Solution
     from solvers import solve
 
-    return solve(spec, parameters=parameters, options=options or None, progress=progress)
-
-
-def as_message(event: dict[str, Any]) -> dict[str, Any]:
-    """A solver event as the worker relays it: a closed loop's ``step`` as a ``stage`` named
-    ``step k/N`` (so the job's progress says where the loop is; k counts from 1 while the
-    event's ``step`` is the document's index, from 0), its fields kept."""
-    if event.get("kind") == "step" and isinstance(event.get("step"), int):
-        return {**event, "kind": "stage", "stage": f"step {event['step'] + 1}/{event.get('steps')}"}
-    return dict(event)
+    warm = Solution.model_validate(job["warm_start"]) if job.get("warm_start") is not None else None
+    return solve(spec, parameters=parameters, options=options, progress=progress, warm_start=warm)
 
 
 def _exit(code: int) -> None:

@@ -31,7 +31,36 @@ log = logging.getLogger("costate.worker")
 LOG_GRACE_SECONDS = 5.0
 
 PROGRESS_FIELDS = ("stage", "mesh_max_iterations", "mesh_iteration", "nlp_iteration", "objective", "infeasibility",
-                   "dual_infeasibility", "max_error", "points", "intervals")
+                   "dual_infeasibility", "max_error", "points", "intervals", "step", "steps")
+
+
+class Throttled:
+    """The latest of a stream of frequent events (NLP iterations; a closed loop's steps, ~3 ms
+    apart under a linear MPC), let through at most ``per_second`` times a second: an event is
+    held until the gap has passed, and a newer one replaces it.  A document that came with a
+    replaced event rides on the next one let through, so a live document is never dropped."""
+
+    def __init__(self, per_second: float):
+        self.gap = 1.0 / per_second
+        self.last = 0.0
+        self.pending: dict[str, Any] | None = None
+        self.document: str | None = None
+
+    def offer(self, event: dict[str, Any], document: str | None = None) -> None:
+        self.pending = event
+        if document is not None:
+            self.document = document
+
+    def due(self, now: float) -> bool:
+        return self.pending is not None and now - self.last >= self.gap
+
+    def take(self, now: float) -> tuple[dict[str, Any], str | None]:
+        assert self.pending is not None
+        event, document = self.pending, self.document
+        if document is not None:
+            event["live_solution"] = True
+        self.pending, self.document, self.last = None, None, now
+        return event, document
 
 
 @dataclass(frozen=True)
@@ -50,6 +79,7 @@ class WorkerConfig:
     term_grace: float = 1.0
     shutdown_grace: float = 0.0
     nlp_events_per_second: float = 5.0
+    step_events_per_second: float = 4.0
     max_log_bytes: int = 5_000_000
     fork_server: bool = True
 
@@ -447,9 +477,7 @@ class Worker:
         # start does not eat a short limit; a process that never gets ready is ended after a minute.
         deadline = started + 60.0 + wall + cfg.kill_margin
         progress: dict[str, Any] = {}
-        nlp_gap = 1.0 / cfg.nlp_events_per_second
-        last_nlp = 0.0
-        pending_nlp: dict[str, Any] | None = None
+        throttled = {"nlp": Throttled(cfg.nlp_events_per_second), "step": Throttled(cfg.step_events_per_second)}
         outcome: tuple[str, dict[str, Any] | None, dict[str, Any] | None, str | None] | None = None
         reason_stop: str | None = None
         lost = False
@@ -459,9 +487,18 @@ class Worker:
             from .sweep_relay import SweepRelay
 
             relay = SweepRelay(store, self.owner, job, cfg.nlp_events_per_second, progress)
+        payload: dict[str, Any] = {"spec": job["spec"], "parameters": job["parameters"], "options": options,
+                                   "closed_loop": job.get("closed_loop")}
+        if relay is not None:
+            payload["sweep"] = relay.payload()
+        if job.get("warm_start"):
+            warm = store.warm_start_document(job)
+            if warm is None:  # checked when the job was made; documents are not deleted, but be safe
+                log.warning("job %s: the solution of job %s is gone; solving cold", job_id, job["warm_start"])
+            else:
+                payload["warm_start"] = json.loads(warm)
         try:
-            child.send_job({"spec": job["spec"], "parameters": job["parameters"], "options": options,
-                            **({"sweep": relay.payload()} if relay is not None else {})})
+            child.send_job(payload)
         except (BrokenPipeError, OSError):
             pass  # the child died before the job: reported below from its exit status
         store.heartbeat(seq, self.owner, cfg.lease_seconds, solve_pid=child.pid)
@@ -473,6 +510,12 @@ class Worker:
             if not store.record_progress(seq, self.owner, kind, event, progress, document):
                 lost = True
 
+        def flush(now: float) -> None:
+            """Forward what the throttles hold (before an event that must follow them, and at the end)."""
+            for kind, t in throttled.items():
+                if t.pending is not None and not lost:
+                    forward(kind, *t.take(now))
+
         while True:
             for msg in child.messages(0.1):
                 if relay is not None and relay.handle(msg):
@@ -481,12 +524,13 @@ class Worker:
                 if kind == "ready":
                     deadline = max(started, time.monotonic()) + wall + cfg.kill_margin
                     continue
-                if kind == "nlp":
-                    pending_nlp = msg
+                if kind in throttled:
+                    doc = None
+                    if isinstance(msg.get("solution"), dict):  # a closed loop's flight so far
+                        doc = json.dumps(msg.pop("solution"), separators=(",", ":"))
+                    throttled[kind].offer(msg, doc)
                 elif kind in ("stage", "mesh"):
-                    if pending_nlp is not None:
-                        forward("nlp", pending_nlp)
-                        pending_nlp = None
+                    flush(time.monotonic())
                     doc = None
                     if kind == "mesh" and isinstance(msg.get("solution"), dict):
                         doc = json.dumps(msg.pop("solution"), separators=(",", ":"))
@@ -510,9 +554,9 @@ class Worker:
                     err.setdefault("type", "error")
                     outcome = ("failed", None, err, None)
             now = time.monotonic()
-            if pending_nlp is not None and now - last_nlp >= nlp_gap:
-                forward("nlp", pending_nlp)
-                pending_nlp, last_nlp = None, now
+            for kind, t in throttled.items():
+                if t.due(now) and not lost:
+                    forward(kind, *t.take(now))
             if lost:
                 reason_stop = "lost"
                 break
@@ -553,8 +597,7 @@ class Worker:
             child.terminate()
         else:
             child.proc.wait()
-        if pending_nlp is not None and not lost:
-            forward("nlp", pending_nlp)
+        flush(time.monotonic())
         try:
             store.append_log(seq, attempt, child.new_log_text())
         except Exception:

@@ -45,6 +45,9 @@ PLAN_POINTS = 60
 #: A phase whose plan ends within this fraction of a period is ended there.
 PHASE_REMNANT = 0.05
 MAX_PLANS = 200
+#: A step event carries the flight so far (a document shaped like the final one) at most this
+#: often, and only to a listener: the service shows it as the job's live document.
+LIVE_SECONDS = 1.0
 
 
 @dataclass
@@ -71,7 +74,7 @@ def run_closed_loop(spec: Spec, loop: ClosedLoop, parameters: Mapping[str, float
         return failed(f"the open-loop solve failed: {open_loop.message}", loop, open_loop, started,
                       open_loop.diagnostics)
     try:
-        return _Flight(spec, loop, params, opts, open_loop, report, started).run()
+        return _Flight(spec, loop, params, opts, open_loop, report, started, live=progress is not None).run()
     except Exception as err:  # numerical trouble of any kind ends as a failed document
         return failed(f"{type(err).__name__}: {err}", loop, open_loop, started,
                       [{"kind": "exception", "traceback": traceback.format_exc(limit=8)}])
@@ -108,9 +111,11 @@ def _controller(spec: Spec, loop: ClosedLoop, open_loop: Solution, params: dict[
 
 class _Flight:
     def __init__(self, spec: Spec, loop: ClosedLoop, params: dict[str, float], opts: dict[str, Any],
-                 open_loop: Solution, report: Progress, started: float):
+                 open_loop: Solution, report: Progress, started: float, live: bool = False):
         self.spec, self.loop, self.params, self.open_loop = spec, loop, params, open_loop
         self.report, self.started = report, started
+        self.live = live  # whether step events carry the flight so far
+        self.last_live = -math.inf
         self.model = cache.model(spec, "continuous")
         P, self.env = parameter_vector(spec, params)
         self.P = np.asarray(P, float)
@@ -175,9 +180,15 @@ class _Flight:
             self._planned_controls(p, period)
             self.flown[-1].periods.append(period)
             violation = self._record(k, t, measured, step, period)
-            self.report({"kind": "step", "step": k, "steps": self._total(t, end), "t": t, "status": step.status,
-                         "solve_seconds": step.solve_seconds, "nlp_iterations": step.nlp_iterations,
-                         "objective": step.objective, "max_violation": violation})
+            total = self._total(t, end)
+            event = {"kind": "step", "step": k, "steps": total, "t": t, "status": step.status,
+                     "solve_seconds": step.solve_seconds, "nlp_iterations": step.nlp_iterations,
+                     "objective": step.objective, "max_violation": violation}
+            if self.live and time.perf_counter() - self.last_live >= LIVE_SECONDS:
+                event["solution"] = self._document(
+                    f"in flight: {k + 1} of {total} steps flown (t = {t + h:.6g})").model_dump(mode="json")
+                self.last_live = time.perf_counter()
+            self.report(event)
             x = period.X[:, -1]
             t += h
             k += 1

@@ -120,10 +120,12 @@ def test_short_closed_loop_of_a_case_runs_to_succeeded(server):
         assert set(loop["tracking"]) == set(plan.phases[0].states)
 
         events = read_events(c, job["id"])
-        steps = [e for e in events if "steps" in e["data"]]
+        steps = [e for e in events if e["event"] == "step"]
         assert [e["data"]["step"] for e in steps] == [s["step"] for s in loop["steps"]]
-        assert all(e["event"] == "stage" and e["data"]["steps"] == 2 for e in steps)
+        assert all(e["data"]["steps"] == 2 and "solution" not in e["data"] for e in steps)
+        assert steps[0]["data"]["live_solution"] is True  # the first step brings the flight so far
         assert [e["data"]["t"] for e in steps] == pytest.approx([0.0, 2.0])
+        assert not any("steps" in e["data"] for e in events if e["event"] != "step")
         assert events[-1]["data"]["status"] == "succeeded"
         assert any(e["event"] == "stage" and e["data"].get("stage") == "open-loop" for e in events)
 
@@ -173,15 +175,23 @@ def test_cancel_stops_a_running_closed_loop(server):
         # 400 steps of 0.1 s: far more than the time the cancel takes to arrive.
         job = c.post("/jobs", json={"case": "flight-level-gust", "closed_loop": {"period": 0.1}}).json()
         deadline = time.monotonic() + 240
-        while not str((job := c.get(f"/jobs/{job['id']}").json())["progress"].get("stage", "")).startswith("step"):
+        while (job := c.get(f"/jobs/{job['id']}").json())["progress"].get("step") is None:
             assert job["status"] in ("queued", "running") and time.monotonic() < deadline, job
             time.sleep(0.2)
         assert job["status"] == "running"  # flying: past the open-loop solve, re-planning step by step
+        assert job["progress"]["steps"] == 400
+        # The live document is the flight so far, shaped like the final document.
+        live = c.get(f"/jobs/{job['id']}/solution", params={"partial": "true"})
+        assert live.status_code == 200, live.text
+        flight = live.json()
+        assert flight["phases"][0]["t0"] == pytest.approx(0.0) and flight["closed_loop"]["steps"]
+        assert flight["phases"][-1]["tf"] == pytest.approx(0.1 * len(flight["closed_loop"]["steps"]))
+        assert flight["closed_loop"]["open_loop"]["phases"] and "in flight" in flight["message"]
         assert c.post(f"/jobs/{job['id']}/cancel").status_code == 202
         final = wait_for(c, job["id"], timeout=30)
         assert final["status"] == "cancelled" and final["error"]["type"] == "cancelled"
         assert_problem(c.get(f"/jobs/{job['id']}/solution"), 409)
-        steps = [e["data"] for e in read_events(c, job["id"]) if "steps" in e["data"]]
+        steps = [e["data"] for e in read_events(c, job["id"]) if e["event"] == "step"]
         assert steps and steps[-1]["step"] + 1 < steps[-1]["steps"]  # stopped mid-flight
 
 
@@ -231,8 +241,29 @@ def test_wall_time_limit_ends_a_closed_loop(server):
         assert job["options"]["limits"]["wall_time"] == 3
         final = wait_for(c, job["id"], timeout=120)
         assert final["status"] == "failed" and final["error"]["type"] == "wall_time", final
-        steps = [e["data"] for e in read_events(c, job["id"]) if "steps" in e["data"]]
+        steps = [e["data"] for e in read_events(c, job["id"]) if e["event"] == "step"]
         assert steps and steps[-1]["step"] + 1 < steps[-1]["steps"] == 2000
+
+
+@pytest.mark.solve
+def test_fast_steps_are_stored_a_few_a_second_and_the_last_always(server):
+    """A linear MPC steps every few milliseconds: the store keeps a few step events a second
+    (each the latest), the last step among them, and the progress names the last step."""
+    with server.client() as c:
+        job = c.post("/jobs", json={"case": "attitude-mpc", "closed_loop": {"period": 0.01, "duration": 10.0}}).json()
+        final = wait_for(c, job["id"], timeout=300)
+        assert final["status"] == "succeeded", final
+        doc = c.get(f"/jobs/{job['id']}/solution").json()
+        flown = doc["closed_loop"]["steps"]
+        assert len(flown) == 1000
+        events = read_events(c, job["id"])
+        steps = [e["data"] for e in events if e["event"] == "step"]
+        assert 1 <= len(steps) < len(flown) / 10
+        numbers = [s["step"] for s in steps]
+        assert numbers == sorted(set(numbers)) and numbers[-1] == flown[-1]["step"] == 999
+        assert final["progress"]["step"] == 999 and final["progress"]["steps"] == 1000
+        live = [s for s in steps if s.get("live_solution")]
+        assert live and live[0]["step"] == 0  # the flight so far, from the first step on
 
 
 @pytest.mark.solve

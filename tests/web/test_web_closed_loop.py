@@ -1,7 +1,7 @@
 """A closed-loop job in the viewer, in a real browser against a real ``costate serve`` flying for
 real: the flown path beside the open-loop plan, the plan slider scrubbing through the re-solved
-plans (each drawn from the state measured at its step), the loop's figures, and the steps so far
-while the loop runs."""
+plans (each drawn from the state measured at its step), the loop's figures, and the steps and
+the flight so far while the loop runs."""
 
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ import time
 
 import pytest
 
-from web_helpers import open_viewer, pose, scene_names, submit, wait_for, wait_for_nodes
+from web_helpers import node_bytes, open_viewer, pose, scene_names, submit, wait_for, wait_for_nodes
 
 FLOWN = "/solutions/m0/path/track"
+FLOWN_NODES = "/solutions/m0/nodes/track"  # a flight's nodes: the LGR points of the periods flown
 OPEN_LOOP = "/closed_loop/open_loop/track"
 STEPS = 5  # flight-level-gust for 10 s: five periods of 2 s
 
@@ -83,7 +84,7 @@ def test_flown_path_open_loop_plan_and_plan_slider(server, flight, new_context):
                            arg=last, timeout=20000)
 
 
-def test_running_loop_shows_the_steps_so_far(server, new_context):
+def test_running_loop_shows_the_steps_and_the_flight_so_far(server, new_context):
     with server.client() as c:
         # 400 periods of 0.1 s: long enough to watch, cancelled at the end.
         job_id = submit(c, {"case": "flight-level-gust", "closed_loop": {"period": 0.1}})
@@ -91,18 +92,25 @@ def test_running_loop_shows_the_steps_so_far(server, new_context):
         page = ctx.new_page()
         open_viewer(page, f"{server.url}/jobs/{job_id}/viewer/")
         pattern = re.compile(r"steps so far: (\d+) of (\d+)")
-        counts = []
+        counts, flown = [], []
         deadline = time.monotonic() + 240
-        while len(set(counts)) < 2:
+        while len(set(counts)) < 2 or len(set(flown)) < 2:
             assert time.monotonic() < deadline, page.locator("body").inner_text()
             found = pattern.search(page.locator("body").inner_text())
             if found:
                 counts.append(int(found.group(1)))
                 assert int(found.group(2)) == 400
+            if node_bytes(page, FLOWN_NODES) > 0:
+                flown.append(node_bytes(page, FLOWN_NODES))
             page.wait_for_timeout(300)
         assert counts == sorted(counts)  # the count grows as steps land
+        assert flown == sorted(flown)  # and the flight drawn grows with it, about once a second
+        assert c.get(f"/jobs/{job_id}").json()["status"] == "running"
+        names = scene_names(page)
+        assert FLOWN in names and OPEN_LOOP in names  # the flight so far beside the open-loop plan
         body = page.locator("body").inner_text()
-        assert "running" in body and "shown: the open-loop plan" in body
+        assert "running" in body and "shown: the flight so far" in body
+        assert "closed loop (ocp)" in body  # the figures of the flight so far, under the steps
         assert c.post(f"/jobs/{job_id}/cancel").status_code == 202
         assert wait_for(c, job_id, timeout=60)["status"] == "cancelled"
 
