@@ -81,6 +81,8 @@ class Progress(BaseModel):
     max_error: float | None = None
     points: int | None = None
     intervals: int | None = None
+    step: int | None = Field(None, description="A closed loop's last step stored (from 0).")
+    steps: int | None = Field(None, description="A closed loop's steps in all (as planned at that step).")
 
 
 class JobResult(BaseModel):
