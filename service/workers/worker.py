@@ -5,8 +5,9 @@ it holds the lease: it forwards progress events (NLP iterations and a closed
 loop's steps throttled; a mesh's document, or a step's flight so far, kept as
 the job's live document), renews the lease, copies the solver log into the
 store, honours cancel requests (SIGTERM, then SIGKILL after a grace period),
-enforces the wall-time limit and turns a crash into a failed job with its cause.  A stopping worker
-(service shutdown, or its parent gone) ends its solve and re-queues the job.
+enforces the wall-time limit and turns a crash into a failed job with its
+cause.  A stopping worker (service shutdown, or its parent gone) ends its solve
+and re-queues the job.
 """
 
 from __future__ import annotations
