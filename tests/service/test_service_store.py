@@ -63,34 +63,76 @@ def test_migrations_create_the_schema_and_are_idempotent(store: Store):
     assert store.counts() == {"queued": 0, "running": 0, "succeeded": 0, "failed": 0, "cancelled": 0}
 
 
-def test_upgrade_moves_a_closed_loop_out_of_the_options_of_an_existing_database(tmp_path: Path):
-    """A database file made at revision 0002, when a closed-loop job kept its loop in its options."""
+@pytest.fixture(params=["sqlite", "postgresql"])
+def blank_url(request, tmp_path: Path):
+    """The URL of an empty database (a file, or a fresh PostgreSQL database dropped after the test)."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'blank.sqlite'}"
+        return
+    url = _pg_url()
+    if url is None:
+        pytest.skip("no PostgreSQL on 127.0.0.1:5432")
+    import psycopg
+
+    db = f"costate_test_{uuid.uuid4().hex[:10]}"
+    with psycopg.connect("host=127.0.0.1 user=postgres dbname=postgres", autocommit=True) as c:
+        c.execute(f'CREATE DATABASE "{db}"')
+    try:
+        yield url.format(db=db)
+    finally:
+        with psycopg.connect("host=127.0.0.1 user=postgres dbname=postgres", autocommit=True) as c:
+            c.execute(f'DROP DATABASE "{db}" WITH (FORCE)')
+
+
+def _downgrade(store: Store, revision: str) -> None:
+    from alembic import command
+    from alembic.config import Config
+
+    from service.store import store as module
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(Path(module.__file__).parent / "migrations"))
+    with store.write() as conn:
+        cfg.attributes["connection"] = conn
+        command.downgrade(cfg, revision)
+
+
+def test_upgrade_moves_a_closed_loop_out_of_the_options_of_an_existing_database(blank_url: str):
+    """A database made at revision 0002, when a closed-loop job kept its loop in its options:
+    the upgrade moves the loop to its column (and the downgrade puts it back)."""
     import json
 
-    path = tmp_path / "old.sqlite"
-    old = Store(f"sqlite:///{path}")
+    from sqlalchemy import inspect, text
+
+    old = Store(blank_url)
     old.migrate("0002")
     assert old.revision() == "0002"
     loop = {"period": 2.0, "controller": {"kind": "ocp", "horizon": {"kind": "receding", "length": 20.0}}}
     rows = [("a" * 32, {"mesh": {"tolerance": 1e-6}, "closed_loop": loop}), ("b" * 32, {"mesh": {"tolerance": 1e-7}})]
     with old.write() as conn:  # the columns of revision 0002 only
-        columns = [r[1] for r in conn.exec_driver_sql("PRAGMA table_info(jobs)")]
+        columns = [c["name"] for c in inspect(conn).get_columns("jobs")]
         assert "sweep_id" in columns and "closed_loop" not in columns and "warm_start" not in columns
         for job_id, options in rows:
-            conn.exec_driver_sql(
+            conn.execute(text(
                 "INSERT INTO jobs (id, tenant, problem, source, spec, parameters, options, priority, status, "
-                "created_at, updated_at, attempts, cancel_requested) "
-                "VALUES (?, '', 'p', 'library', '{}', '{}', ?, 0, 'succeeded', 1.0, 1.0, 1, 0)",
-                (job_id, json.dumps(options)))
+                "created_at, updated_at, attempts, cancel_requested) VALUES (:id, '', 'p', 'library', '{}', "
+                "'{}', :options, 0, 'succeeded', 1.0, 1.0, 1, :no)"), {"id": job_id, "options": json.dumps(options),
+                                                                     "no": False})
     old.close()
 
-    new = Store(f"sqlite:///{path}")
+    new = Store(blank_url)
     new.migrate()
     assert new.revision() == "0003"
     looped, plain = new.get_job("a" * 32, ""), new.get_job("b" * 32, "")
     assert looped["closed_loop"] == loop and looped["options"] == {"mesh": {"tolerance": 1e-6}}
     assert plain["closed_loop"] is None and plain["options"] == {"mesh": {"tolerance": 1e-7}}
     assert looped["warm_start"] is None
+    _downgrade(new, "0002")
+    assert new.revision() == "0002"
+    with new.read() as conn:
+        assert "closed_loop" not in [c["name"] for c in inspect(conn).get_columns("jobs")]
+        back = conn.execute(text("SELECT options FROM jobs WHERE id = :id"), {"id": "a" * 32}).scalar_one()
+    assert json.loads(back) == {"mesh": {"tolerance": 1e-6}, "closed_loop": loop}
     new.close()
 
 
