@@ -8,44 +8,13 @@ The database is created fresh for the test and dropped after it.  Without Postgr
 from __future__ import annotations
 
 import json
-import os
 import threading
-import uuid
 
 import pytest
 
 from svc_helpers import wait_for
 
 pytestmark = pytest.mark.solve
-
-ADMIN = "host=127.0.0.1 port=5432 user=postgres dbname=postgres connect_timeout=3"
-
-
-def _unavailable(reason: str) -> None:
-    if os.environ.get("CI", "").lower() == "true":
-        pytest.fail(f"CI=true but PostgreSQL is not usable: {reason}")
-    pytest.skip(reason)
-
-
-@pytest.fixture
-def pg_db():
-    try:
-        import psycopg
-    except ImportError:
-        _unavailable("psycopg is not installed (pip install -e '.[postgres]')")
-    try:
-        psycopg.connect(ADMIN, autocommit=True).close()
-    except Exception as err:
-        _unavailable(f"no PostgreSQL on 127.0.0.1:5432 ({err})")
-    db = f"costate_queue_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(ADMIN, autocommit=True) as c:
-        c.execute(f'CREATE DATABASE "{db}"')
-    try:
-        yield db, f"postgresql+psycopg://postgres@127.0.0.1:5432/{db}"
-    finally:
-        with psycopg.connect(ADMIN, autocommit=True) as c:
-            c.execute(f'DROP DATABASE "{db}" WITH (FORCE)')
-
 
 def test_two_api_processes_share_one_queue(make_server, tmp_path, pg_db):
     import psycopg
