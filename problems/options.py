@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 
 class _Strict(BaseModel):
@@ -25,6 +25,16 @@ class MeshOptions(_Strict):
     max_points: int = Field(12, ge=3, le=30)
     max_total_points: int = Field(20_000, ge=10, le=200_000,
                                   description="Upper limit on collocation points over all phases.")
+    estimate: bool = Field(True, description="Estimate the error of every solved mesh (refinement works from "
+                           "it); false: no estimate, the solution says so, and max_iterations must be 0.")
+
+    @field_validator("estimate")
+    @classmethod
+    def _refinement_needs_estimate(cls, value: bool, info: ValidationInfo) -> bool:
+        if not value and info.data.get("max_iterations", 0) > 0:
+            raise ValueError(f"mesh.estimate = false needs mesh.max_iterations = 0 (got "
+                             f"{info.data['max_iterations']}): refinement works from the error estimate")
+        return value
 
 
 class NLPOptions(_Strict):
@@ -54,6 +64,9 @@ class MINLPOptions(_Strict):
 
 
 class VerificationOptions(_Strict):
+    mode: Literal["full", "off"] = Field(
+        "full", description="full: re-simulate the control and check path constraints between nodes; off: "
+        "neither (their fields stay null and each phase says it was skipped).")
     rtol: float = Field(1e-10, gt=0, lt=1e-2, description="Integrator tolerance for re-simulation.")
     samples_per_interval: int = Field(12, ge=2, le=200,
                                       description="Points per interval where path constraints are checked.")

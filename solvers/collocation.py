@@ -46,6 +46,10 @@ REFINE = {**WARM, "warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
 #: halves IPOPT's iterations but moves where the refinement ends, see BENCHMARKS.md.)
 DUAL = {**REFINE, "mu_init": 1e-9}
 STARTS = {"cold": COLD, "warm": WARM, "refine": REFINE, "dual": DUAL}
+#: What a solution says when a caller switched the error estimate or the verification off
+#: (a closed-loop re-solve: its plan is flown on a fixed mesh and checked against the plant).
+UNESTIMATED = "fixed mesh, its error not estimated (mesh.estimate = false)"
+SKIPPED = "not verified (verification.mode = off): no re-simulation, no between-node checks"
 
 
 def ipopt_options(opts: Options, start: str) -> dict[str, Any]:
@@ -130,14 +134,16 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             res.status = "failed"
         t_mesh = time.perf_counter()
         sol = _document(spec, model, tr, res, meshes, scales, P, env, bounds)
-        snaps = _snapshots(spec, model, tr, res, scales, bounds, opts, sol)
-        errs = [phase_errors(pm.node, meshes[i], snaps[i], _statics(tr, res, scales), np.asarray(P),
-                             classify=it < opts.mesh.max_iterations) for i, pm in enumerate(model.phases)]
-        max_err = max(float(e.dynamics.max()) for e in errs)
-        max_ratio = max(float(e.ratio.max()) for e in errs)
+        max_err: float | None = None
+        if opts.mesh.estimate:
+            snaps = _snapshots(spec, model, tr, res, scales, bounds, opts, sol)
+            errs = [phase_errors(pm.node, meshes[i], snaps[i], _statics(tr, res, scales), np.asarray(P),
+                                 classify=it < opts.mesh.max_iterations) for i, pm in enumerate(model.phases)]
+            max_err = max(float(e.dynamics.max()) for e in errs)
+            max_ratio = max(float(e.ratio.max()) for e in errs)
+            sol.verification.max_relative_error = max_err
+            sol.verification.max_path_violation = max(float(e.path.max()) for e in errs)
         timing["mesh"] += time.perf_counter() - t_mesh
-        sol.verification.max_relative_error = max_err
-        sol.verification.max_path_violation = max(float(e.path.max()) for e in errs)
         entry = MeshIteration(
             iteration=it, intervals=sum(m.intervals for m in meshes), points=sum(m.nodes for m in meshes),
             nlp_variables=tr.nw, nlp_iterations=res.iterations, max_error=max_err,
@@ -145,9 +151,9 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             status=res.return_status)
         history.append(entry)
         if progress is not None:  # (the document of every mesh costs a dump: only for a listener)
-            report({"kind": "mesh", "mesh_iteration": it, "max_error": max_err, "objective": sol.objective,
-                    "points": entry.points, "intervals": entry.intervals, "status": res.status,
-                    "solution": sol.model_dump(mode="json")})
+            event = {"kind": "mesh", "mesh_iteration": it, "objective": sol.objective, "points": entry.points,
+                     "intervals": entry.intervals, "status": res.status, "solution": sol.model_dump(mode="json")}
+            report(event if max_err is None else {**event, "max_error": max_err})
         if not sol.solved:
             limited = res.status == "limit"
             if best is None:
@@ -162,6 +168,9 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
         best = sol
         kept = (tr, res, meshes)
         limited = False
+        if not opts.mesh.estimate:
+            stop = UNESTIMATED
+            break
         if max_ratio <= 1.0:
             stop = "mesh tolerance met"
             break
@@ -180,9 +189,12 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
         best.message = stop if not limited else f"{stop}; the solution is that of the last solved mesh"
         if stop != "mesh tolerance met":
             best.status = "limit" if limited else "acceptable"
-        t_v = time.perf_counter()
-        best.verification = verify.verify(spec, model, best, P, env, bounds, opts, best.verification)
-        timing["verification"] = time.perf_counter() - t_v
+        if opts.verification.mode == "full":
+            t_v = time.perf_counter()
+            best.verification = verify.verify(spec, model, best, P, env, bounds, opts, best.verification)
+            timing["verification"] = time.perf_counter() - t_v
+        else:
+            best.verification.phases = [{"phase": ph.name, "skipped": SKIPPED} for ph in best.phases]
         if kept is not None:
             best.nlp = _nlp_state(structure, *kept, scales)
     else:

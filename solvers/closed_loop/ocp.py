@@ -33,9 +33,12 @@ from .horizon import Past, horizon_spec, start_at
 
 #: Re-solves use a fixed mesh unless the controller's options say otherwise.
 #: A re-solve still searching after a few hundred iterations would come too late for its period.
-#: Its plan is checked lightly (the flight itself is checked on the plant's integration).
-RESOLVE_DEFAULTS = {"mesh.max_iterations": 0, "nlp.max_iterations": 300, "verification.rtol": 1e-6,
-                    "verification.samples_per_interval": 2}
+#: Its plan is not verified: the flight itself is checked on the plant's integration (were the
+#: controller's options to turn verification back on, it is a light one).  On a fixed mesh the
+#: error estimate is skipped too (see :meth:`OCPController.__init__`).  (cProfile of
+#: flight-level-gust's warm step: the estimate 27 %, the verification 17 %.)
+RESOLVE_DEFAULTS = {"mesh.max_iterations": 0, "nlp.max_iterations": 300, "verification.mode": "off",
+                    "verification.rtol": 1e-6, "verification.samples_per_interval": 2}
 #: Gauss-Legendre points averaging the plan's control over the first period.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
@@ -91,6 +94,8 @@ class OCPController:
                  options: dict[str, Any]):
         self.spec, self.loop, self.parameters = spec, loop, parameters
         self.options = {**dotted_keys(options), **RESOLVE_DEFAULTS, **dotted_keys(loop.controller.options)}
+        # Refinement (asked for by the controller's options) works from the error estimate.
+        self.options.setdefault("mesh.estimate", self.options["mesh.max_iterations"] != 0)
         self.meshes = {ps.name: mesh_of(ps) for ps in open_loop.phases}
         self.plan = open_loop
         self.statics = dict(open_loop.parameters)
