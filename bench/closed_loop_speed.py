@@ -12,7 +12,10 @@ For each library closed-loop case, in one process, with the caches cleared befor
 * warm: the median of the later steps' solves (OCP: fixed mesh, warm start from the shifted plan;
   linear MPC: the QP warm-started from the shifted solution); steps that only held the last plan
   are left out;
-* real-time factor: the period over the median warm step time (> 1: faster than real time).
+* real-time factor: the period over the median warm step time (> 1: faster than real time);
+* checked: the OCP cases flown again with each plan error-estimated and verified as the solver
+  does by default (controller options ``mesh.estimate = true``, ``verification.mode = full``), what
+  the re-solves skip; its warm step over the unchecked one.
 
 Ratios are within one run on one machine; the medians over ``--repeat`` runs are reported.
 """
@@ -20,6 +23,7 @@ Ratios are within one run on one machine; the medians over ``--repeat`` runs are
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import platform
 import re
@@ -37,11 +41,17 @@ from problems.closed_loop import validate_case  # noqa: E402
 from solvers import cache, run_closed_loop  # noqa: E402
 
 SECTION = "## Closed loop"
+#: Controller options that check every plan, as a solve does by default.
+CHECKED = {"mesh.estimate": True, "verification.mode": "full"}
 
 
-def measure(name: str) -> dict[str, float | str | int]:
+def measure(name: str, checked: bool = False) -> dict[str, float | str | int]:
     cache.clear()
-    case, spec, loop = validate_case(library.closed_loop_case(name))
+    data = copy.deepcopy(library.closed_loop_case(name))
+    if checked:
+        controller = data["closed_loop"]["controller"]
+        controller["options"] = {**controller.get("options", {}), **CHECKED}
+    case, spec, loop = validate_case(data)
     started = time.perf_counter()
     sol = run_closed_loop(spec, loop, case.parameters, case.options)
     wall = time.perf_counter() - started
@@ -54,6 +64,16 @@ def measure(name: str) -> dict[str, float | str | int]:
             "period": loop.period, "cold": cold, "first": steps[0]["solve_seconds"], "warm": med,
             "warm_max": max(warm), "ratio": cold / med, "rtf": loop.period / med, "wall": wall,
             "iterations": statistics.median(s["nlp_iterations"] for s in steps[1:])}
+
+
+def with_checked(name: str) -> dict[str, float | str | int]:
+    """``measure(name)``, and for an OCP controller the same flight with its plans checked right after."""
+    row = measure(name)
+    if row["controller"] == "ocp":
+        checked = measure(name, checked=True)
+        row["checked"] = checked["warm"]
+        row["checked_ratio"] = checked["warm"] / row["warm"]
+    return row
 
 
 def machine() -> str:
@@ -69,12 +89,13 @@ def machine() -> str:
 
 def table(rows: list[dict]) -> str:
     head = ("| case | controller | steps | period | cold first solve | first step | warm step, median (max) "
-            "| cold / warm | real-time factor | status |")
-    out = [head, "|" + "---|" * 10]
+            "| cold / warm | real-time factor | status | warm step, plans checked | checked / unchecked |")
+    out = [head, "|" + "---|" * 12]
     for r in rows:
+        checks = (f"{r['checked']:.4f} s | {r['checked_ratio']:.2f}" if "checked" in r else "- | -")
         out.append(f"| {r['case']} | {r['controller']} | {r['steps']} | {r['period']:g} s | {r['cold']:.3f} s "
                    f"| {r['first']:.4f} s | {r['warm']:.4f} s ({r['warm_max']:.3f} s) | **{r['ratio']:.0f}x** "
-                   f"| {r['rtf']:.1f} | {r['status']} |")
+                   f"| {r['rtf']:.1f} | {r['status']} | {checks} |")
     return "\n".join(out)
 
 
@@ -82,8 +103,9 @@ def median_rows(runs: list[list[dict]]) -> list[dict]:
     out = []
     for per_case in zip(*runs):
         row = dict(per_case[-1])
-        for key in ("cold", "first", "warm", "warm_max", "ratio", "rtf", "wall"):
-            row[key] = statistics.median(r[key] for r in per_case)
+        for key in ("cold", "first", "warm", "warm_max", "ratio", "rtf", "wall", "checked", "checked_ratio"):
+            if key in row:
+                row[key] = statistics.median(r[key] for r in per_case)
         out.append(row)
     return out
 
@@ -114,7 +136,7 @@ def main() -> int:
     args = ap.parse_args()
     load = os.getloadavg()
     names = args.case or library.closed_loop_cases()
-    runs = [[measure(n) for n in names] for _ in range(args.repeat)]
+    runs = [[with_checked(n) for n in names] for _ in range(args.repeat)]
     rows = median_rows(runs)
     t = table(rows)
     print(t)
@@ -128,9 +150,15 @@ def main() -> int:
                 "transcription on the fixed mesh, or a new model when phases were dropped; for the linear MPC the "
                 "first QP); *warm step*: the median of the other steps' solves (OCP: the open-loop's final mesh, "
                 "no refinement, IPOPT started from the previous plan's NLP point (primal and dual) with the plan "
-                "shifted in time as the guess; linear MPC: the QP built once, "
+                "shifted in time as the guess, the plan neither error-estimated nor verified: `mesh.estimate = "
+                "false`, `verification.mode = off`, since the loop checks the flight against the plant; linear "
+                "MPC: the QP built once, "
                 "warm-started from the shifted solution), steps that only held the last plan left out; "
-                "*real-time factor*: period / median warm step (> 1: faster than real time).\n\n"
+                "*real-time factor*: period / median warm step (> 1: faster than real time); *plans checked*: "
+                "the same flight, right after, with each re-solve's plan error-estimated and verified as a solve "
+                "is by default (controller options `mesh.estimate: true`, `verification.mode: full`; the re-solves' "
+                "light verification, `rtol` 1e-6 and 2 samples per interval, as before these options), and its "
+                "warm step over the unchecked one, within each run.\n\n"
                 f"{t}\n\n"
                 "Issue 10 asks for warm re-solves at least 10x faster than the first cold solve (*cold / warm*): "
                 + verdict(rows))
