@@ -50,6 +50,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         given["insecure"] = True
     if args.api_key:
         given["api_keys"] = list(args.api_key)
+    if args.admin_key:
+        given["admin_keys"] = list(args.admin_key)
     try:
         settings = Settings(**given)
         settings.check_exposure()
@@ -165,7 +167,7 @@ def cmd_submit(args: argparse.Namespace) -> int:
             job = client.submit(None if is_case else target, case=target if is_case else None,
                                 closed_loop=closed_loop, parameters=parameters, options=options,
                                 priority=args.priority, idempotency_key=args.idempotency_key,
-                                **({"warm_start": args.warm_start} if args.warm_start else {}))
+                                warm_start=args.warm_start)
         except ApiError as err:
             return _fail(err)
         except Exception as err:  # connection refused and the like
@@ -269,6 +271,8 @@ def register(sub: Any) -> None:
     p.add_argument("--settings", dest="settings_file", help="settings file (TOML, YAML or JSON)")
     p.add_argument("--insecure", action="store_true", help="allow a non-loopback address without API keys")
     p.add_argument("--api-key", action="append", metavar="[TENANT=]KEY", help="an accepted API key (repeatable)")
+    p.add_argument("--admin-key", action="append", metavar="[NAME=]KEY",
+                   help="an operator's key, the one kind that reads /metrics once keys are set (repeatable)")
     p.add_argument("--log-level", choices=["debug", "info", "warning", "error"])
     p.set_defaults(func=cmd_serve)
 

@@ -104,9 +104,10 @@ class Client:
     def submit(self, problem: str | Mapping[str, Any] | None = None, *, case: str | None = None,
                closed_loop: Mapping[str, Any] | None = None, parameters: Mapping[str, float] | None = None,
                options: Mapping[str, Any] | None = None, priority: int = 0,
-               idempotency_key: str | None = None) -> Job:
+               idempotency_key: str | None = None, warm_start: str | None = None) -> Job:
         """``problem`` is a library name or a spec (a dict); or ``case``, a closed-loop case's name.
-        ``closed_loop`` makes it a closed-loop job (on a case: merged onto the case's loop)."""
+        ``closed_loop`` makes it a closed-loop job (on a case: merged onto the case's loop);
+        ``warm_start`` names an earlier job whose solution starts this one."""
         if (problem is None) == (case is None):
             raise ValueError("give a problem (a library name or a spec) or a closed-loop case")
         body: dict[str, Any] = ({"case": case} if case is not None else {"problem": problem}
@@ -119,6 +120,8 @@ class Client:
             body["options"] = dict(options)
         if priority:
             body["priority"] = priority
+        if warm_start is not None:
+            body["warm_start"] = warm_start
         headers = {"Idempotency-Key": idempotency_key} if idempotency_key else None
         return Job.model_validate(self._check(self.http.post("/jobs", json=body, headers=headers)).json())
 

@@ -160,7 +160,10 @@ def test_each_case_over_http_flies_as_in_process(server, body):
     here = _fly_in_process(body)
     assert doc["status"] == here["status"] == final["result"]["status"]
     steps, mine = doc["closed_loop"]["steps"], here["closed_loop"]["steps"]
-    assert [(s["step"], s["status"]) for s in steps] == [(s["step"], s["status"]) for s in mine]
+    # IPOPT may call the same point "optimal" in one process and "acceptable" in another (its
+    # history differs with what the process solved before): compare solved or not, then the states.
+    solved = ("optimal", "acceptable", "held")
+    assert [(s["step"], s["status"] in solved) for s in steps] == [(s["step"], s["status"] in solved) for s in mine]
     assert [s["t"] for s in steps] == pytest.approx([s["t"] for s in mine])
     assert [p["name"] for p in doc["phases"]] == [p["name"] for p in here["phases"]]
     for a, b in zip(doc["phases"], here["phases"]):

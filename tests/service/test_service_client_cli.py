@@ -124,3 +124,16 @@ def test_client_lists_sweeps_in_cursor_pages(make_server):
         with pytest.raises(ApiError) as info:
             c.list_sweeps(cursor="not-a-cursor")
         assert info.value.status == 422 and info.value.errors[0]["path"] == "query.cursor"
+
+
+def test_serve_takes_admin_keys_as_flags(make_server):
+    """``--admin-key`` does for COSTATE_ADMIN_KEYS what ``--api-key`` does for COSTATE_API_KEYS."""
+    tenant, admin = "ka-0123456789abcdef", "ops-0123456789abcdef"
+    srv = make_server(workers=0, args=["--api-key", f"alice={tenant}", "--admin-key", f"ops={admin}"]).start()
+    with srv.client() as c:
+        assert c.get("/metrics", headers={"X-API-Key": admin}).status_code == 200
+        assert c.get("/metrics", headers={"X-API-Key": tenant}).status_code == 403
+        assert c.get("/metrics").status_code == 401
+        assert c.get("/jobs", headers={"X-API-Key": admin}).status_code == 401  # an operator is no tenant
+    r = costate("serve", "--port", "1", "--api-key", f"alice={tenant}", "--admin-key", f"ops={tenant}", timeout=60)
+    assert r.returncode == 2 and "both an API key and an admin key" in r.stderr

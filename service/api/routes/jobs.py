@@ -36,10 +36,12 @@ def _job_or_404(rt: Runtime, job_id: str, who: str, **kw: Any) -> dict[str, Any]
                 "as dotted keys; with `closed_loop`, a closed-loop job (or a closed-loop `case` by name, "
                 "GET /closed-loop-cases). Everything is validated before the job is accepted; the job is stored "
                 "(committed) before the response. With an `Idempotency-Key` header, the same key and body "
-                "return the same job; the same key with another body is refused (422).",
+                "return the same job; the same key with another body is refused (422). `warm_start` names an "
+                "earlier job of yours whose solution starts this one (404 if there is none, 409 while it "
+                "has no solution).",
     responses={202: {"description": "Accepted: queued. `Location` names the job.",
                      "headers": {"Location": {"schema": {"type": "string"}, "description": "/jobs/{id}"}}},
-               **errors(400, 404, 413, 422, 429)})
+               **errors(400, 404, 409, 413, 422, 429)})
 def submit(body: JobRequest, request: Request, response: Response, who: str = Depends(tenant),
            idempotency_key: Annotated[str | None, Header(max_length=255, description=(
                "Any unique string (a UUID); repeats of the same request return the same job."))] = None):
@@ -60,7 +62,8 @@ def submit(body: JobRequest, request: Request, response: Response, who: str = De
         job, created = rt.store.create_job(
             tenant=who, problem=prepared.problem, source=prepared.source, spec=prepared.spec,
             parameters=prepared.parameters, options=prepared.options, priority=body.priority,
-            idempotency_key=idempotency_key, request_hash=prepared.request_hash if idempotency_key else None)
+            idempotency_key=idempotency_key, request_hash=prepared.request_hash if idempotency_key else None,
+            closed_loop=prepared.closed_loop, warm_start=prepared.warm_start)
     except IdempotencyConflict:
         raise InvalidRequest("this Idempotency-Key was used with another request body", errors=[
             {"path": "header.idempotency-key", "message": "already used with a different body"}]) from None
@@ -208,9 +211,11 @@ def get_log(job_id: JobId, request: Request, who: str = Depends(tenant),
             description="Each event has a stored, increasing `id`; reconnect with `Last-Event-ID` (or "
                         "`last_event_id`) to resume after it. Event names: `state` (queued, running, succeeded, "
                         "failed, cancelled), `stage`, `nlp` (at most a few a second), `mesh` (the document of "
-                        "that mesh is at `links.live_solution`). A closed-loop job's steps are `stage` events "
-                        "named `step k/N` with the step's `step` (from 0), `steps`, `t`, `status`, "
-                        "`solve_seconds`, `nlp_iterations`, `objective` and `max_violation`. The stream ends "
+                        "that mesh is at `links.live_solution`), and a closed-loop job's `step` (at most a few "
+                        "a second, the last always) with the step's `step` (from 0), `steps`, `t`, `status`, "
+                        "`solve_seconds`, `nlp_iterations`, `objective` and `max_violation`; about once a "
+                        "second one with `live_solution: true` (the flight so far is at "
+                        "`links.live_solution`). The stream ends "
                         "after the final state.",
             response_class=StreamingResponse,
             responses={200: {"content": {"text/event-stream": {"schema": SSE_EVENT, "example":
