@@ -110,6 +110,7 @@ function progress(j) {
   if (j.status === "running") {
     const bits = [];
     if (p.stage) bits.push(esc(p.stage));
+    if (p.step != null) bits.push("step " + esc(p.step + 1) + (p.steps != null ? "/" + esc(p.steps) : ""));
     if (p.mesh_iteration != null) bits.push("mesh " + esc(p.mesh_iteration));
     if (p.max_error != null) bits.push("error " + Number(p.max_error).toExponential(1));
     if (p.nlp_iteration != null) bits.push("nlp " + esc(p.nlp_iteration));

@@ -111,6 +111,11 @@ def test_running_loop_shows_the_steps_and_the_flight_so_far(server, new_context)
         body = page.locator("body").inner_text()
         assert "running" in body and "shown: the flight so far" in body
         assert "closed loop (ocp)" in body  # the figures of the flight so far, under the steps
+        listing = ctx.new_page()  # the job list says where the loop is
+        listing.goto(server.url + "/")
+        listing.wait_for_function(
+            "(id) => { const r = document.querySelector(`tr[data-job='${id}']`);"
+            " return r && /step \\d+\\/400/.test(r.innerText); }", arg=job_id, timeout=30000)
         assert c.post(f"/jobs/{job_id}/cancel").status_code == 202
         assert wait_for(c, job_id, timeout=60)["status"] == "cancelled"
 
