@@ -1,7 +1,7 @@
 """Mixed-integer speed (issue 4): F-8's switching-time stage, the default search serial and parallel,
 a naive multi-start, and strategy bonmin on four problems.
 
-    python bench/minlp_speed.py [--naive-starts 128] [--no-write]
+    python bench/minlp_speed.py [--naive-starts 128] [--repeat 3] [--no-write]
 
 Prints a markdown table and writes it to the ``## Mixed-integer`` section of BENCHMARKS.md.
 Each measurement runs in a fresh process (cold: imports, model and NLP builds included) unless
@@ -115,6 +115,18 @@ BONMIN_CASES = [("rocket car", "tests/specs/rocket-car.yaml", 2.0, FIXED),
                 ("F-8", "f8", 3.78152, FREE)]
 
 
+NOTES = ("On the fixed grid the switches can only fall on its points, which leaves the final time as the one "
+         "continuous degree of freedom: F-8's three terminal equalities then admit no integer point (Bonmin's "
+         "time limit counts CPU seconds, so its wall time overruns on a loaded machine); free arcs keep one "
+         "degree of freedom per switch. Bonmin's branch and bound is a heuristic on these non-convex NLPs: "
+         "which local optimum it ends in follows its start, the relaxation. The parallel speedup needs free "
+         "cores; on a machine loaded by other work the two processes share the same cores and gain nothing.")
+
+
+def _secs(rs: list[dict]) -> str:
+    return ", ".join(f"{r['seconds']:.1f}" for r in rs)
+
+
 def _f(v: float | None, fmt: str = ".7f") -> str:
     return "-" if v is None else format(v, fmt)
 
@@ -122,13 +134,20 @@ def _f(v: float | None, fmt: str = ".7f") -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--naive-starts", type=int, default=128)
+    ap.add_argument("--repeat", type=int, default=3, help="alternating serial/parallel runs of the default solve")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     t0 = time.time()
     load0 = os.getloadavg()
     sto = run("sto")
-    serial = run("default", options=repr({"minlp.parallel": 1}))
-    two = run("default", options=repr({"minlp.parallel": 2}))
+    # Serial and parallel alternate (the machine's load drifts), medians of --repeat each.
+    runs: dict[int, list[dict]] = {1: [], 2: []}
+    for _ in range(args.repeat):
+        for n in (1, 2):
+            runs[n].append(run("default", options=repr({"minlp.parallel": n})))
+    serial, two = (sorted(runs[n], key=lambda r: r["seconds"])[(args.repeat - 1) // 2] for n in (1, 2))
+    same = all(r["objective"] == runs[1][0]["objective"] and r["optima"] == runs[1][0]["optima"]
+               for r in runs[1] + runs[2])
     naive = run("naive", starts=str(args.naive_starts))
     bonmin = [(label, ref, grid, run("bonmin", name=repr(path), options=repr(grid)))
               for label, path, ref, grid in BONMIN_CASES]
@@ -136,7 +155,6 @@ def main() -> None:
 
     load = " ".join(f"{x:.2f}" for x in load0) + " at the start, " + \
         " ".join(f"{x:.2f}" for x in os.getloadavg()) + " at the end"
-    same = serial["objective"] == two["objective"] and serial["optima"] == two["optima"]
     lines = [
         "## Mixed-integer", "",
         f"Measured by `python bench/minlp_speed.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(t0))}: "
@@ -148,12 +166,14 @@ def main() -> None:
         f"{sto['cold'][1]:.7f} | re-simulated error {sto['cold'][2]:.1e} |",
         f"| the same, cached NLP (a second structure of 4 arcs) | {sto['cached'][0]:.3f} | {sto['cached'][1]:.7f} | "
         "target: under 0.5 s |",
-        f"| F-8 default solve (`costate solve f8`: two relaxations + multi-start), serial (`minlp.parallel=1`) | "
+        f"| F-8 default solve (`costate solve f8`: two relaxations + multi-start), serial (`minlp.parallel=1`), "
+        f"median of {args.repeat} | "
         f"{serial['seconds']:.2f} | {serial['objective']:.7f} | {serial['solves']} switching-time solves; switches "
         f"{', '.join(f'{x:.5f}' for x in serial['switches'])} |",
-        f"| the same on 2 processes (`minlp.parallel=2`, the default here) | {two['seconds']:.2f} | "
-        f"{two['objective']:.7f} | {serial['seconds'] / two['seconds']:.2f}x the serial speed; same best and same "
-        f"local optima: {'yes' if same else 'NO'} |",
+        f"| the same on 2 processes (`minlp.parallel=2`, the default here), alternating with the serial runs | "
+        f"{two['seconds']:.2f} | {two['objective']:.7f} | {serial['seconds'] / two['seconds']:.2f}x the serial "
+        f"speed (runs: serial {_secs(runs[1])} s, parallel {_secs(runs[2])} s); same best and same local optima in all "
+        f"{2 * args.repeat}: {'yes' if same else 'NO'} |",
         f"| naive multi-start: {naive['solves']} switching-time solves (1-8 arcs, both signs, "
         f"{max(1, args.naive_starts // 16)} horizons in [3, 7]), serial | {naive['seconds']:.2f} | "
         f"{_f(naive['objective'])} | the default search is {naive['seconds'] / serial['seconds']:.1f}x faster "
@@ -173,7 +193,7 @@ def main() -> None:
                      f"{r['seconds']:.2f} | {_f(r['objective'])} | {ref:g} | {b.get('status', '-')}, "
                      f"{_f(b.get('objective'))}, {b.get('seconds', 0.0):.1f} | {r['switches']} | "
                      f"{_f(r['error'], '.1e')} |")
-    lines.append("")
+    lines += ["", NOTES, ""]
     text = "\n".join(lines)
     print(text)
     if not args.no_write:
