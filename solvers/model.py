@@ -47,6 +47,8 @@ class PhaseModel:
     path_state_only: list[bool] = field(default_factory=list)
     #: (degree, tolerance) -> the re-simulation integrator of one interval (solvers.verify)
     integrators: dict[tuple[int, float], ca.Function] = field(default_factory=dict)
+    #: the node function's derivative blocks (solvers.transcription.node_blocks), made on first use
+    blocks: Any = None
 
     @property
     def nx(self) -> int:

@@ -1,7 +1,9 @@
 """Legendre-Gauss-Radau collocation of a model on a mesh, as one IPOPT NLP.
 
 Built for speed: the phase's node function (SX: states, controls -> dynamics,
-path values, integrands) is ``map``-ped over all collocation nodes at once, and
+path values, integrands) is ``map``-ped over all collocation nodes at once (and so
+are its exact Jacobian and Hessian blocks, from which IPOPT's derivatives are
+assembled: :meth:`Transcription._assembled_derivatives`), and
 the LGR differentiation and quadrature are constant sparse matrices of the
 mesh, so the MX graph has a handful of nodes whatever the mesh, and the node
 function's derivatives are generated once per model, not once per mesh.  Everything numeric that may
@@ -158,6 +160,31 @@ class Transcription:
         t_start = time.perf_counter()
         self.model = model
         self.degrees = degrees
+        #: per phase: the node function's scaled arguments in this graph (for its derivative blocks)
+        self._node_args: list[tuple[Any, ...]] = []
+
+        def mapped(i: int, N: int, scaled: tuple[Any, ...], unscaled: tuple[Any, ...]) -> tuple[Any, ...]:
+            self._node_args.append(scaled)
+            return model.phases[i].node.map(N)(*unscaled)
+
+        w, p, J, g, values, quads = self._graph(mapped)
+        self.quad_fun = ca.Function("quad", [w, p], [quads]) if quads.numel() else None
+        self._values = values  # the node outputs, per phase vertcat(F, G, Q), ny x N
+        self.nw, self.ng, self.np = w.numel(), g.numel(), p.numel()
+        self.callback = _Progress(self.nw, self.ng, self.np)
+        self._nlp = {"x": w, "p": p, "f": J, "g": g}
+        self._derivatives: dict[str, ca.Function] | None = None  # jac_g and hess_lag, on demand
+        #: one IPOPT instance per option set (cold, warm, warm with multipliers), built on demand
+        self._solvers: dict[str, Any] = {}
+        self.solver: Any = None  # the instance of the last solve (its stats)
+        self.build_seconds = time.perf_counter() - t_start
+        self._unbilled = self.build_seconds  # the graph's time, counted with the first instance
+
+    def _graph(self, node_outputs: Callable[..., tuple[Any, ...]]) -> tuple[Any, ...]:
+        """The NLP's (w, p, f, g), its node outputs and its integrals, with ``node_outputs(i, N,
+        scaled, unscaled)`` giving phase i's (F, G, Q) at its N collocation nodes (``scaled``: the
+        node variables as in w and the scales; ``unscaled``: the node function's arguments)."""
+        model, degrees = self.model, self.degrees
         spec_phases = model.phases
         ns = len(model.static_names)
         npar = len(model.parameter_names)
@@ -205,6 +232,7 @@ class Transcription:
             return idx
 
         ends = []
+        values: list[Any] = []
         phase_vars = []
         for i, pm in enumerate(spec_phases):
             pts = degrees[i]
@@ -233,7 +261,9 @@ class Transcription:
             frac_nodes = ca.mtimes(ops.A, fracs[i]).T  # 1 x N phase fractions of the nodes
             h = (tf - t0) * ca.mtimes(ops.B, fracs[i]).T  # 1 x N: dt/dtau of each node's interval
             T = t0 + (tf - t0) * frac_nodes
-            F, G, Q = pm.node.map(N)(X[:, :N], U, T, t0, tf, S, P)
+            F, G, Q = node_outputs(i, N, (Xs[:, :N], Us, T0w, TFw, Sw, frac_nodes, xs[i], us[i], ts[i], ss, P),
+                                   (X[:, :N], U, T, t0, tf, S, P))
+            values.append(ca.vertcat(F, G, Q))
             defect = (ca.mtimes(X, ops.DT) - F * ca.repmat(h, nx, 1)) / ca.repmat(xs[i], 1, N)
             d_idx = con(defect)
             defect_idx = d_idx.reshape(N, nx).T
@@ -272,20 +302,8 @@ class Transcription:
         J, E = model.endpoint(*flat, S, P)
         self.event_index = con(E / es) if len(model.event_names) else np.zeros(0, int)
 
-        self.quad_fun = ca.Function("quad", [ca.vertcat(*w_parts), ca.vertcat(*p_parts)],
-                                    [ca.vertcat(*[e[4] for e in ends])]) if any(
-            pm.node.size1_out(2) for pm in spec_phases) else None
-        w = ca.vertcat(*w_parts)
-        p = ca.vertcat(*p_parts)
-        g = ca.vertcat(*g_parts)
-        self.nw, self.ng, self.np = w.numel(), g.numel(), p.numel()
-        self.callback = _Progress(self.nw, self.ng, self.np)
-        self._nlp = {"x": w, "p": p, "f": J / Js, "g": g}
-        #: one IPOPT instance per option set (cold, warm, warm with multipliers), built on demand
-        self._solvers: dict[str, Any] = {}
-        self.solver: Any = None  # the instance of the last solve (its stats)
-        self.build_seconds = time.perf_counter() - t_start
-        self._unbilled = self.build_seconds  # the graph's time, counted with the first instance
+        quads = ca.vertcat(*[e[4] for e in ends])
+        return ca.vertcat(*w_parts), ca.vertcat(*p_parts), J / Js, ca.vertcat(*g_parts), values, quads
 
     def prepare(self, ipopt: dict[str, Any]) -> float:
         """Select the IPOPT instance for ``ipopt`` (building it when new); the seconds spent building."""
@@ -297,9 +315,77 @@ class Transcription:
         t0 = time.perf_counter()
         opts = {"ipopt": ipopt, "print_time": False, "iteration_callback": self.callback,
                 "error_on_fail": False}
+        if self._derivatives is None:
+            self._derivatives = self._assembled_derivatives()
+        opts["jac_g"] = self._derivatives["jac_g"]
+        if ipopt.get("hessian_approximation", "exact") == "exact":
+            opts["hess_lag"] = self._derivatives["hess_lag"]
         self.solver = self._solvers[key] = ca.nlpsol("nlp", "ipopt", self._nlp, opts)
         seconds, self._unbilled = time.perf_counter() - t0 + self._unbilled, 0.0
         return seconds
+
+    def _assembled_derivatives(self) -> dict[str, ca.Function]:
+        """The constraint Jacobian and the Lagrangian's Hessian from per-node SX blocks.
+
+        CasADi's AD through the mapped node function evaluates directional derivatives with
+        numeric seeds, most of them zero: on the bunt (1850 variables) 7-9 ms for the Hessian and
+        4-14 ms for the Jacobian per IPOPT iteration, against 1 and 0.6 ms for the same NLP
+        expanded to SX (whose construction takes 1.4 s a mesh).  Here the node function's exact
+        Jacobian and Hessian blocks (SX, generated once per phase model: :func:`node_blocks`)
+        are mapped over the nodes, and the rest of the NLP, cheap and nearly linear, is
+        differentiated with the node outputs Y as independent symbols (and expanded to SX):
+        ``jac g = dg/dw + dg/dY dY/dw``, ``H = E' H_R E + sum_k mu_k d2Y_k`` with
+        ``E = [I; dY/dw]``, ``H_R`` the Hessian of the rest in (w, Y), ``mu = dL/dY``."""
+        w, p = self._nlp["x"], self._nlp["p"]
+        ys = [v.numel() for v in self._values]
+        Ysym = ca.MX.sym("Y", int(sum(ys)))
+        offsets = np.concatenate([[0], np.cumsum(ys)]).astype(int)
+
+        def symbolic(i: int, N: int, scaled: tuple[Any, ...], unscaled: tuple[Any, ...]) -> tuple[Any, ...]:
+            pm = self.model.phases[i]
+            Y = ca.reshape(Ysym[int(offsets[i]):int(offsets[i + 1])], -1, N)
+            nx, ng = pm.nx, pm.node.size1_out(1)
+            return Y[:nx, :], Y[nx:nx + ng, :], Y[nx + ng:, :]
+
+        saved = (self.layouts, self.link_index, self.event_index, self.s_index, self._node_args)
+        w2, p2, f2, g2, _, _ = self._graph(symbolic)
+        self.layouts, self.link_index, self.event_index, self.s_index, self._node_args = saved
+        Yval = ca.vertcat(*[ca.vec(v) for v in self._values])
+        lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
+        z2 = ca.vertcat(w2, Ysym)
+        L2 = lf * f2 + ca.dot(lg, g2)
+        H_R = ca.hessian(L2, z2)[0]
+        rest_jac = ca.Function("rest_jac", [w2, p2, Ysym], [ca.jacobian(g2, w2), ca.jacobian(g2, Ysym)]).expand()
+        rest_hess = ca.Function("rest_hess", [w2, p2, Ysym, lf, lg], [ca.gradient(L2, Ysym), H_R]).expand()
+        # Node blocks, scattered into w.
+        jr, jc, jnz, hr, hc, hnz = [], [], [], [], [], []
+        Jw, JY = rest_jac(w, p, Yval)
+        mu_all, H_rest = rest_hess(w, p, Yval, lf, lg)
+        for i, (pm, lay, args) in enumerate(zip(self.model.phases, self.layouts, self._node_args)):
+            blocks = node_blocks(pm)
+            N = lay.N
+            ny = ys[i] // N
+            vmap = np.vstack([lay.x[:, :N], lay.u, np.full((1, N), lay.t0), np.full((1, N), lay.tf),
+                              np.repeat(self.s_index[:, None], N, axis=1)])  # nv x N: w index of v_k
+            mu = ca.reshape(mu_all[int(offsets[i]):int(offsets[i + 1])], ny, N)
+            J_nz = blocks.jac.map(N)(*args)
+            H_nz = blocks.hess.map(N)(*args, mu)
+            k = np.arange(N)
+            jr.append((offsets[i] + k[None, :] * ny + blocks.jac_rows[:, None]).ravel(order="F"))
+            jc.append(vmap[blocks.jac_cols, :].ravel(order="F"))
+            jnz.append(ca.vec(J_nz))
+            a, b = vmap[blocks.hess_rows, :].ravel(order="F"), vmap[blocks.hess_cols, :].ravel(order="F")
+            hr.append(np.minimum(a, b))
+            hc.append(np.maximum(a, b))
+            hnz.append(ca.vec(H_nz))
+        nY = int(offsets[-1])
+        dY = _sparse(np.concatenate(jr), np.concatenate(jc), ca.vertcat(*jnz), nY, self.nw)
+        H_nodes = _sparse(np.concatenate(hr), np.concatenate(hc), ca.vertcat(*hnz), self.nw, self.nw)
+        E = ca.vertcat(ca.MX.eye(self.nw), dY)
+        H = ca.triu(ca.mtimes(E.T, ca.mtimes(H_rest, E))) + H_nodes
+        jac = Jw + ca.mtimes(JY, dY)
+        return {"jac_g": ca.Function("nlp_jac_g", [w, p], [self._nlp["g"], jac]),
+                "hess_lag": ca.Function("nlp_hess_l", [w, p, lf, lg], [ca.triu(H)])}
 
     # ------------------------------------------------------------------ packing
     def parameters(self, P: list[float], meshes: list[PhaseMesh], sc: Scales) -> np.ndarray:
@@ -348,6 +434,64 @@ def _status(return_status: str) -> str:
                          "Maximum_CpuTime_Exceeded", "User_Requested_Stop"):
         return "limit"
     return "failed"
+
+
+@dataclass
+class NodeBlocks:
+    """A phase's node function on the node variables as they sit in w, v = (x, u, t0, tf, S)
+    (scaled; arguments ``(x, u, t0, tf, S, node fraction, x scales, u scales, t scale, S scales,
+    P)``): the nonzeros of its Jacobian d(f, g, q)/dv and of the lower triangle of the Hessian
+    of mu . (f, g, q) (one more argument, mu), with their (row, column) positions."""
+
+    jac: ca.Function
+    hess: ca.Function
+    jac_rows: np.ndarray
+    jac_cols: np.ndarray
+    hess_rows: np.ndarray
+    hess_cols: np.ndarray
+
+
+def node_blocks(pm: Any) -> NodeBlocks:
+    """The :class:`NodeBlocks` of a phase model (SX, generated once, cached on the model)."""
+    if pm.blocks is not None:
+        return pm.blocks
+    nx, nu = pm.nx, pm.nu
+    ns, npar = pm.node.size1_in(5), pm.node.size1_in(6)
+    x, u, S = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("S", ns)
+    t0, tf, frac = ca.SX.sym("t0"), ca.SX.sym("tf"), ca.SX.sym("frac")
+    xs, us, ts, ss, P = ca.SX.sym("xs", nx), ca.SX.sym("us", nu), ca.SX.sym("ts"), ca.SX.sym("ss", ns), \
+        ca.SX.sym("P", npar)
+    F, G, Q = pm.node(x * xs, u * us, ts * (t0 + (tf - t0) * frac), ts * t0, ts * tf, S * ss, P)
+    Y = ca.vertcat(F, G, Q)
+    v = ca.vertcat(x, u, t0, tf, S)
+    mu = ca.SX.sym("mu", Y.numel())
+    Jac = ca.jacobian(Y, v)
+    Hess = ca.tril(ca.hessian(ca.dot(mu, Y), v)[0])
+    args = [x, u, t0, tf, S, frac, xs, us, ts, ss, P]
+    jr, jc = Jac.sparsity().get_triplet()
+    hr, hc = Hess.sparsity().get_triplet()
+    pm.blocks = NodeBlocks(
+        ca.Function(f"jac_{pm.name}", args, [ca.vertcat(*Jac.nonzeros())] if Jac.nnz() else [ca.SX(0, 1)]),
+        ca.Function(f"hess_{pm.name}", args + [mu],
+                    [ca.vertcat(*Hess.nonzeros())] if Hess.nnz() else [ca.SX(0, 1)]),
+        np.asarray(jr, int), np.asarray(jc, int), np.asarray(hr, int), np.asarray(hc, int))
+    return pm.blocks
+
+
+def _sparse(rows: np.ndarray, cols: np.ndarray, nz: Any, nrow: int, ncol: int) -> ca.MX:
+    """An nrow x ncol MX matrix whose (rows[j], cols[j]) entry is the sum of the nz[j] there."""
+    if not len(rows):
+        return ca.MX(nrow, ncol)
+    pairs = np.stack([cols, rows])  # column-major order, as CasADi stores nonzeros
+    unique, where = np.unique(pairs, axis=1, return_inverse=True)
+    where = np.asarray(where).ravel()
+    sp = ca.Sparsity.triplet(nrow, ncol, unique[1].tolist(), unique[0].tolist())
+    if unique.shape[1] == len(rows):
+        order = np.empty(len(rows), int)
+        order[where] = np.arange(len(rows))
+        return ca.MX(sp, nz[order.tolist()])
+    A = ca.DM.triplet(where.tolist(), list(range(len(rows))), ca.DM.ones(len(rows)), unique.shape[1], len(rows))
+    return ca.MX(sp, ca.mtimes(A, nz))
 
 
 @dataclass
