@@ -72,10 +72,14 @@ def solve_minlp(spec: Spec, parameters: dict[str, float], opts: Options, progres
             candidates.append((label, arcs, None))
 
     # Phase II: switching-time optimisation of every distinct structure, in waves of independent
-    # solves (the two-phase branch and bound adds a wave of children: arcs that collapsed removed).
+    # solves (the two-phase branch and bound adds a wave of children: arcs that collapsed removed;
+    # the search, once, those of its best solution: the same optimum, re-simulating more accurately).
     sto_opts = _sto_options(opts)
     n_proc = parallel.processes(m.parallel)
     seen: set[Any] = set()
+    sense = 1.0 if spec.objective.sense == "minimize" else -1.0
+    best_found: tuple[str, Solution, dict[int, list[Arc]], dict[int, list[float]]] | None = None
+    polished = False
     wave = candidates
     while wave and time.perf_counter() <= deadline:
         todo = []
@@ -96,9 +100,16 @@ def solve_minlp(spec: Spec, parameters: dict[str, float], opts: Options, progres
                 continue
             sol, durations = out
             results.append((label, sol, arcs))
+            if sol.solved and sol.objective is not None and (best_found is None or sense * sol.objective
+                                                            < sense * best_found[1].objective):
+                best_found = (label, sol, arcs, durations)
             if m.strategy == "two-phase" and sol.solved:
                 for child in _collapsed_children(sol, arcs, durations):
                     wave.append((f"{label}, arc removed", child, sol))
+        if not wave and m.strategy == "global" and best_found is not None and not polished:
+            polished = True
+            label, sol, arcs, durations = best_found
+            wave = [(f"{label}, arc removed", child, sol) for child in _collapsed_children(sol, arcs, durations)]
 
     best = _report(spec, parameters, opts, relaxed, results, t_start)
     if grid is not None:
@@ -150,7 +161,10 @@ def _sto_options(opts: Options) -> Options:
 
 
 def _key(arcs: dict[int, list[Arc]]) -> Any:
-    return tuple((i, tuple(tuple(sorted(a.values.items())) for a in seq)) for i, seq in sorted(arcs.items()))
+    """A structure and its starting horizon: the same sequence of values from another horizon is
+    another start (the multi-start's horizons would otherwise collapse into the first)."""
+    return tuple((i, tuple(tuple(sorted(a.values.items())) for a in seq), round(seq[0].t0, 3),
+                  round(seq[-1].tf, 3)) for i, seq in sorted(arcs.items()))
 
 
 def switching_time_solve(spec: Spec, parameters: dict[str, float], opts: Options, arcs: dict[int, list[Arc]],
