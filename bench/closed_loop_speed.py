@@ -26,7 +26,6 @@ import argparse
 import copy
 import os
 import platform
-import re
 import statistics
 import subprocess
 import sys
@@ -39,6 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from problems import library  # noqa: E402
 from problems.closed_loop import validate_case  # noqa: E402
 from solvers import cache, run_closed_loop  # noqa: E402
+
+from sections import write_section  # noqa: E402
 
 SECTION = "## Closed loop"
 #: Controller options that check every plan, as a solve does by default.
@@ -117,17 +118,6 @@ def verdict(rows: list[dict]) -> str:
     return out + (f"; **not met by {', '.join(missed)}**." if missed else ".")
 
 
-def update(path: Path, body: str) -> None:
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    section = f"{SECTION}\n\n{body.strip()}\n"
-    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(text):
-        text = pattern.sub(lambda m: section + ("\n" if m.group(0).endswith("\n\n") else ""), text, count=1)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=1)
@@ -162,7 +152,7 @@ def main() -> int:
                 f"{t}\n\n"
                 "Issue 10 asks for warm re-solves at least 10x faster than the first cold solve (*cold / warm*): "
                 + verdict(rows))
-        update(Path(args.update), body)
+        write_section(Path(args.update), f"{SECTION}\n\n{body}")
     return 0
 
 

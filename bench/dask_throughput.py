@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import shutil
 import signal
 import socket
@@ -30,6 +29,7 @@ import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from service_overhead import TRIVIAL, Server, free_port, machine, wait_all  # noqa: E402
+from sections import write_section  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -148,16 +148,6 @@ def section(r: dict, sizes: list[int], n: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def update(path: Path, text: str) -> None:
-    doc = path.read_text()
-    pattern = re.compile(r"^## Scale-out\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(doc):
-        doc = pattern.sub(lambda _m: text + "\n", doc, count=1)
-    else:
-        doc = doc.rstrip("\n") + "\n\n" + text
-    path.write_text(doc)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--jobs", type=int, default=30, help="jobs per burst")
@@ -168,7 +158,7 @@ def main() -> None:
     text = section(r, sizes, args.jobs)
     print(text)
     if args.update:
-        update(args.update, text)
+        write_section(args.update, text)
 
 
 if __name__ == "__main__":

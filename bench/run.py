@@ -39,6 +39,7 @@ ROOT = HERE.parent
 PEERS = HERE / "peers"
 sys.path.insert(0, str(PEERS))
 import protocol  # noqa: E402
+from sections import write_section  # noqa: E402
 
 F8_X0 = 0.46600291028248597
 STD = [("brachistochrone", 10), ("goddard", 50), ("f8", 50)]
@@ -544,22 +545,6 @@ def _errors(section: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str]:
                 c = json.loads(k)
                 out.append(f"{tool} on {NAMES.get(c['problem'], c['problem'])} {c.get('K', '')}: {e}")
     return out
-
-
-def write_section(path: Path, md: str) -> None:
-    """Replace (or add) the '## Solver' section; every other section stays as it is."""
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    lines = text.splitlines(keepends=True)
-    start = next((i for i, l in enumerate(lines) if l.rstrip() == "## Solver"), None)
-    if start is None:
-        if text and not text.endswith("\n"):
-            text += "\n"
-        text += ("\n" if text.strip() else "") + md
-    else:
-        end = next((j for j in range(start + 1, len(lines)) if re.match(r"## (?!#)", lines[j])), len(lines))
-        tail = "".join(lines[end:])
-        text = "".join(lines[:start]) + md + ("\n" + tail if tail else "")
-    path.write_text(text)
 
 
 if __name__ == "__main__":

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import re
 import signal
 import socket
 import statistics
@@ -27,6 +26,8 @@ from datetime import datetime
 from pathlib import Path
 
 import httpx
+
+from sections import write_section
 
 TRIVIAL = {
     "name": "trivial",
@@ -211,17 +212,6 @@ def table(r: dict[str, float]) -> str:
 SECTION = "## Service overhead"
 
 
-def update(path: Path, body: str) -> None:
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    section = f"{SECTION}\n\n{body.strip()}\n"
-    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(text):
-        text = pattern.sub(lambda m: section + ("\n" if m.group(0).endswith("\n\n") else ""), text, count=1)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--submits", type=int, default=100)
@@ -240,7 +230,7 @@ def main() -> int:
                 "collocation points, no mesh refinement), so the figures are the service's, not the solver's. "
                 f"Each solve runs in its own OS process. The machine is shared: load average {load:.1f} when "
                 "the run started.\n\n" + t)
-        update(Path(args.update), body)
+        write_section(Path(args.update), f"{SECTION}\n\n{body}")
         print(f"\nwritten to {args.update}")
     return 0
 

@@ -29,7 +29,8 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from service_overhead import Server, machine, update  # noqa: E402
+from sections import write_section  # noqa: E402
+from service_overhead import Server, machine  # noqa: E402
 
 W = [0.0, 0.25, 0.5, 0.75, 1.0]
 TERMINAL = ("succeeded", "failed", "cancelled")
@@ -160,19 +161,8 @@ def main() -> int:
                 "the run started (the machine is shared).\n\n" + table + "\n\n"
                 "Objectives of the last repetition (Table 3 prints J = 2.32, 3.31, 4.02, 4.71, 5.37 e5):\n\n" + jt
                 + "\n\nThe issue asks for >= 3x; the ratio above is what this machine gives.")
-        update_section(Path(args.update), body)
+        write_section(Path(args.update), f"{SECTION}\n\n{body}")
     return 0
-
-
-def update_section(path: Path, body: str) -> None:
-    import service_overhead
-
-    old = service_overhead.SECTION
-    try:
-        service_overhead.SECTION = SECTION
-        update(path, body)
-    finally:
-        service_overhead.SECTION = old
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ import time
 from typing import Any
 
 import casadi as ca
-import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import problems_def as pd  # noqa: E402

@@ -205,7 +205,7 @@ class LinearMPCController:
         self.lbx, self.ubx = lbx, ubx
 
     def _bounds(self, dx0: np.ndarray, du_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        N, nx, nu = self.m.steps, len(self.states), len(self.controls)
+        N, nu = self.m.steps, len(self.controls)
         lo, hi = [], []
         for k in range(N):
             rhs = self.cd + (self.Ad @ dx0 if k == 0 else 0.0)

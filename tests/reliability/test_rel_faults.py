@@ -259,7 +259,7 @@ def test_disk_full_data_dir_on_a_tiny_tmpfs(make_server, tmp_path):
         time.sleep(2.0)
         filler.unlink()
         serving_again(srv.url)
-        finals = _settle(srv, load, [], tmp_path, "fault-disk-full")
+        _settle(srv, load, [], tmp_path, "fault-disk-full")
         write_figures(tmp_path, "fault-disk-full-submits", {"while_full": dict(codes)})
         assert codes[0] == 0, codes
         srv.stop(timeout=20)

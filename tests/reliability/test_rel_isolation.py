@@ -13,7 +13,6 @@ import re
 import time
 from pathlib import Path
 
-import httpx
 import pytest
 
 from rel_helpers import wait_all

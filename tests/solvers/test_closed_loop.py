@@ -171,9 +171,8 @@ def test_linear_mpc_on_a_linear_plant_is_the_discrete_lqr(solver):
     assert sol.status == "optimal", sol.message
     # The reference: exact ZOH discretisation and the infinite-horizon discrete LQR.
     A = np.array([[0.0, 1.0], [0.0, 0.0]])
-    B = np.array([[0.0], [1.0]])
     Ad = scipy.linalg.expm(A * h)
-    Bd = np.array([[h * h / 2], [h]])  # int_0^h expm(A s) B ds for the double integrator
+    Bd = np.array([[h * h / 2], [h]])  # int_0^h expm(A s) ds (0, 1)^T for the double integrator
     Q, R = np.diag([1.0, 0.1]), np.array([[0.5]])
     P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
     K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
