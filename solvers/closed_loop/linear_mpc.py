@@ -36,6 +36,7 @@ from problems.validate import resolve_value
 from ..bounds import numeric_bounds
 from .. import cache
 from ..model import Model, parameter_vector
+from ..stdio import stdout_to_stderr
 from ..symbolic import lower_names
 from .horizon import Past
 from .ocp import Step
@@ -196,7 +197,8 @@ class LinearMPCController:
         else:
             opts.update({"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000,
                                   "polish": True}, "warm_start_primal": True})
-        self.qp = ca.conic("linear_mpc", self.m.solver, {"h": self.H.sparsity(), "a": self.Amat.sparsity()}, opts)
+        with stdout_to_stderr():  # qpOASES prints its licence banner on fd 1
+            self.qp = ca.conic("linear_mpc", self.m.solver, {"h": self.H.sparsity(), "a": self.Amat.sparsity()}, opts)
         lbx = np.full(self.nw, -np.inf)
         ubx = np.full(self.nw, np.inf)
         for k in range(N):

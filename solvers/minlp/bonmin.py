@@ -42,6 +42,7 @@ from .. import cache, guess as guesses, verify
 from ..bounds import Bounds, numeric_bounds
 from ..collocation import _document, _pack, _scales, ipopt_options
 from ..mesh import initial_mesh
+from ..stdio import stdout_to_stderr
 from ..model import Model, parameter_vector
 from ..transcription import NLPResult, PhaseMesh, Scales, Transcription
 from . import structure
@@ -59,7 +60,7 @@ FEASIBLE = 1e-6
 WITH_SOLUTION = {"SUCCESS", "LIMIT_EXCEEDED", "USER_INTERRUPT"}
 #: Each free arc's mesh: Bonmin's NLPs are not refined, so finer than the switching-time stage's first.
 FREE_ARC_MESH = {"intervals": 2, "points": 6}
-#: (Bonmin still prints its NLP0014I line per node NLP: to the job's log, like IPOPT's output.)
+#: (Bonmin still prints its NLP0014I line per node NLP: to stderr, see solvers/stdio.py.)
 QUIET = {f"{k}_log_level": 0 for k in ("bb", "nlp", "lp", "milp", "oa", "fp")}
 
 
@@ -315,8 +316,9 @@ def _run(tr: Transcription, w0: np.ndarray, lbw: np.ndarray, ubw: np.ndarray, lb
     n_eq = len(rows) // 2
     remaining = max(deadline - time.perf_counter(), 1.0)
     solver = _solver(tr, rows, cols, vals, mask, opts, remaining * TIME_SHARE)
-    out = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=np.concatenate([lbg, np.zeros(n_eq)]),
-                 ubg=np.concatenate([ubg, np.zeros(n_eq)]), p=p)
+    with stdout_to_stderr():
+        out = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=np.concatenate([lbg, np.zeros(n_eq)]),
+                     ubg=np.concatenate([ubg, np.zeros(n_eq)]), p=p)
     status = str(solver.stats().get("return_status", "unknown"))
     w = np.asarray(out["x"]).ravel()
     f = float(out["f"])

@@ -77,3 +77,19 @@ def test_f8_by_bonmin_on_eight_free_arcs_is_implementable(solve_cli):
     assert grid["status"] == "SUCCESS" and grid["grid"] == "free"
     # The polish starts from Bonmin's point (whose value is that of the arcs' unrefined mesh).
     assert grid["objective"] >= sol.objective * (1 - 1e-5)
+
+
+def test_bonmin_log_stays_off_the_document_on_stdout(spec_file):
+    # Bonmin prints a line per node NLP on file descriptor 1 whatever its log levels: through the
+    # console script, `costate solve ... > out.json` must still be the document alone.
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("costate")
+    run = subprocess.run([str(exe), "solve", str(spec_file("rocket-car")), *BONMIN], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout)["objective"] == pytest.approx(2.0, abs=1e-8)
+    assert "NLP0014I" in run.stderr  # the log went to stderr, not nowhere
