@@ -14,7 +14,8 @@ from .. import cache, verify
 from ..bounds import numeric_bounds
 from ..collocation import solve_collocation
 from ..model import parameter_vector
-from . import bonmin, parallel, structure
+from .. import parallel
+from . import bonmin, structure
 from .arcs import Arc, arc_name, arc_spec, fold_equal, merge
 
 Progress = Callable[[dict[str, Any]], None]
@@ -156,6 +157,8 @@ def _sto_options(opts: Options) -> Options:
     o = opts.model_copy(deep=True)
     o.mesh.tolerance = min(opts.mesh.tolerance, STO_MESH_TOLERANCE)
     o.nlp.tolerance = min(opts.nlp.tolerance, STO_NLP_TOLERANCE)
+    # The search ranks structures by their re-simulated terminal error: never without it.
+    o.mesh.estimate, o.verification.mode = True, "full"
     o.mesh.max_iterations = max(opts.mesh.max_iterations, 6)
     return o
 
@@ -202,12 +205,18 @@ def _collapsed_children(sol: Solution, arcs: dict[int, list[Arc]],
     return out
 
 
+def _terminal_error(sol: Solution) -> float:
+    """Re-simulated terminal error; a solution that was not re-simulated counts as unverified."""
+    e = sol.verification.resimulated_terminal_error
+    return float("inf") if e is None else e
+
+
 def _report(spec: Spec, parameters: dict[str, float], opts: Options, relaxed: dict[str, Solution],
             results: list[tuple[str, Solution, dict[int, list[Arc]]]], t_start: float) -> Solution:
     ok = [(label, s) for label, s, _ in results if s.solved and s.objective is not None]
     sense = 1.0 if spec.objective.sense == "minimize" else -1.0
     tol = 1e-6
-    feasible = [(l, s) for l, s in ok if (s.verification.resimulated_terminal_error or 0.0) < 1e-4]
+    feasible = [(l, s) for l, s in ok if _terminal_error(s) < 1e-4]
     pool = feasible or ok
     bound_rel = "convexified" if "convexified" in relaxed and relaxed["convexified"].solved else \
         next((k for k, v in relaxed.items() if v.solved), None)
@@ -221,7 +230,7 @@ def _report(spec: Spec, parameters: dict[str, float], opts: Options, relaxed: di
         # (one with collapsed arcs reaches the same value less accurately).
         top = min(sense * s.objective for _, s in pool)
         near = [(l, s) for l, s in pool if sense * s.objective <= top + NEAR * max(1.0, abs(top))]
-        label, best = min(near, key=lambda x: x[1].verification.resimulated_terminal_error or 0.0)
+        label, best = min(near, key=lambda x: _terminal_error(x[1]))
         best = best.model_copy(deep=True)
         best.message = f"best of {len(ok)} switching-time solves: {label}"
     found = sorted({round(s.objective, 6) for _, s in ok}, key=lambda v: sense * v)

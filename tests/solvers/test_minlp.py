@@ -66,3 +66,16 @@ def test_moon_lander_with_an_on_off_engine(solve_cli, spec_file):
     T = sol.discrete["T"]
     assert T.values == [0.0, 3.0]
     assert T.switching_times == pytest.approx([(-12 + math.sqrt(612)) / 9], abs=1e-6)
+
+
+def test_unverified_options_do_not_reach_the_switching_time_search(spec_file):
+    # The search ranks structures by their re-simulated terminal error: asking for no verification
+    # (and a fixed, unestimated mesh) still gives the rocket car's verified optimum.
+    from problems.validate import load_document, validate
+    from pathlib import Path
+    from solvers import solve
+
+    spec = validate(load_document(Path(spec_file("rocket-car")).read_text(), "rocket-car.yaml"))
+    sol = solve(spec, options={"verification.mode": "off", "mesh.estimate": False, "mesh.max_iterations": 0})
+    assert sol.objective == pytest.approx(2.0, abs=1e-8)
+    assert sol.verification.resimulated_terminal_error <= 1e-8
