@@ -1,7 +1,7 @@
 """Independent solves in worker processes, results in task order.
 
-The search's switching-time solves do not depend on each other, so they may
-run in a pool.  The start method is ``fork`` where the platform has it: the
+The MINLP search's switching-time solves, and a sweep's members that wait on
+no other, do not depend on each other, so they may run in a pool.  The start method is ``fork`` where the platform has it: the
 children inherit the models the relaxations built (``forkserver`` would
 rebuild them in every child).  A daemonic process (a Dask worker, a
 multiprocessing pool's own worker) may not have children: there the map is

@@ -79,18 +79,6 @@ def better(spec: Spec, a: Solution, b: Solution | None) -> bool:
     return sign * (b.objective - a.objective) > IMPROVES * max(1.0, abs(b.objective))
 
 
-def processes(requested: int) -> int:
-    """Processes for a sweep: ``requested`` (0 = min(2, cores)); 1 inside a daemonic process (a Dask
-    worker), which may not have children."""
-    if mp.current_process().daemon:
-        return 1
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return max(1, requested or min(2, cores))
-
-
 def _tree_leaves(X: np.ndarray, start: int) -> list[int]:
     """The leaves of the spanning tree that step 2 grows when every solve succeeds."""
     n = len(X)

@@ -32,7 +32,8 @@ class SweepOutcome:
 
 def run_sweep(job: dict[str, Any], channel: Any) -> SweepOutcome:
     from problems import validate
-    from solvers.sweep import processes, solve_sweep
+    from solvers.parallel import processes
+    from solvers.sweep import solve_sweep
 
     spec = validate(job["spec"])
     sweep = job["sweep"]

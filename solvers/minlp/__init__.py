@@ -17,7 +17,7 @@ Strategies (``options.minlp.strategy``):
   structure then polished by switching-time optimisation (``minlp.polish``).
 
 The switching-time solves of a search are independent: they run on
-``minlp.parallel`` processes (:mod:`.parallel`), with the same result as serially.
+``minlp.parallel`` processes (:mod:`solvers.parallel`), with the same result as serially.
 """
 
 from .pipeline import solve_minlp

@@ -5,7 +5,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 
-from solvers.minlp import parallel
+from solvers import parallel
 
 
 def _candidates(sol):
