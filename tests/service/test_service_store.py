@@ -4,30 +4,18 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import time
-import uuid
 from pathlib import Path
 
 import pytest
 
 from service.store import IdempotencyConflict, Store
+from svc_helpers import postgres_database
 
 
 def _job(store: Store, priority: int = 0, **kw):
     job, created = store.create_job(tenant=kw.pop("tenant", ""), problem="p", source="library", spec={"name": "p"},
                                     parameters={}, options={}, priority=priority, **kw)
     return job
-
-
-def _pg_url() -> str | None:
-    try:
-        import psycopg
-
-        with psycopg.connect("host=127.0.0.1 user=postgres dbname=postgres connect_timeout=2",
-                             autocommit=True) as c:
-            c.execute("SELECT 1")
-        return "postgresql+psycopg://postgres@127.0.0.1/{db}"
-    except Exception:
-        return None
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
@@ -38,22 +26,13 @@ def store(request, tmp_path: Path):
         yield s
         s.close()
         return
-    url = _pg_url()
-    if url is None:
-        pytest.skip("no PostgreSQL on 127.0.0.1:5432")
-    import psycopg
-
-    db = f"costate_test_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect("host=127.0.0.1 user=postgres dbname=postgres", autocommit=True) as c:
-        c.execute(f'CREATE DATABASE "{db}"')
-    s = Store(url.format(db=db))
-    s.migrate()
-    try:
-        yield s
-    finally:
-        s.close()
-        with psycopg.connect("host=127.0.0.1 user=postgres dbname=postgres", autocommit=True) as c:
-            c.execute(f'DROP DATABASE "{db}" WITH (FORCE)')
+    with postgres_database("costate_test") as (_, url):
+        s = Store(url)
+        s.migrate()
+        try:
+            yield s
+        finally:
+            s.close()
 
 
 def test_migrations_create_the_schema_and_are_idempotent(store: Store):
@@ -69,19 +48,8 @@ def blank_url(request, tmp_path: Path):
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'blank.sqlite'}"
         return
-    url = _pg_url()
-    if url is None:
-        pytest.skip("no PostgreSQL on 127.0.0.1:5432")
-    import psycopg
-
-    db = f"costate_test_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect("host=127.0.0.1 user=postgres dbname=postgres", autocommit=True) as c:
-        c.execute(f'CREATE DATABASE "{db}"')
-    try:
-        yield url.format(db=db)
-    finally:
-        with psycopg.connect("host=127.0.0.1 user=postgres dbname=postgres", autocommit=True) as c:
-            c.execute(f'DROP DATABASE "{db}" WITH (FORCE)')
+    with postgres_database("costate_test") as (_, url):
+        yield url
 
 
 def _downgrade(store: Store, revision: str) -> None:
