@@ -7,6 +7,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictFloat, model_validator
 
+from problems.closed_loop import Case
+
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 PROBLEM_NAME = r"^[a-z0-9][a-z0-9_-]{0,63}$"
@@ -210,16 +212,10 @@ class ProblemDetail(ProblemSummary):
     spec: dict[str, Any] = Field(description="The problem's full spec, as JSON.")
 
 
-class ClosedLoopCase(BaseModel):
+class ClosedLoopCase(Case):
     """A closed-loop case of the library: POST /jobs with {"case": name} runs it."""
 
     name: str
-    title: str = ""
-    description: str = ""
-    problem: str = Field(description="The library problem it flies.")
-    parameters: dict[str, Any] = {}
-    options: dict[str, Any] = {}
-    closed_loop: dict[str, Any]
 
 
 class Health(BaseModel):
