@@ -175,20 +175,22 @@ def test_each_case_over_http_flies_as_in_process(server, body):
 @pytest.mark.solve
 def test_cancel_stops_a_running_closed_loop(server):
     with server.client() as c:
-        # 400 steps of 0.1 s: far more than the time the cancel takes to arrive.
-        job = c.post("/jobs", json={"case": "flight-level-gust", "closed_loop": {"period": 0.1}}).json()
+        # 4000 steps of 0.01 s (a warm step takes ~10 ms on a quiet machine): far more than the time
+        # the cancel takes to arrive.
+        job = c.post("/jobs", json={"case": "flight-level-gust",
+                                    "closed_loop": {"period": 0.01, "max_steps": 4000}}).json()
         deadline = time.monotonic() + 240
         while (job := c.get(f"/jobs/{job['id']}").json())["progress"].get("step") is None:
             assert job["status"] in ("queued", "running") and time.monotonic() < deadline, job
             time.sleep(0.2)
         assert job["status"] == "running"  # flying: past the open-loop solve, re-planning step by step
-        assert job["progress"]["steps"] == 400
+        assert job["progress"]["steps"] == 4000
         # The live document is the flight so far, shaped like the final document.
         live = c.get(f"/jobs/{job['id']}/solution", params={"partial": "true"})
         assert live.status_code == 200, live.text
         flight = live.json()
         assert flight["phases"][0]["t0"] == pytest.approx(0.0) and flight["closed_loop"]["steps"]
-        assert flight["phases"][-1]["tf"] == pytest.approx(0.1 * len(flight["closed_loop"]["steps"]))
+        assert flight["phases"][-1]["tf"] == pytest.approx(0.01 * len(flight["closed_loop"]["steps"]))
         assert flight["closed_loop"]["open_loop"]["phases"] and "in flight" in flight["message"]
         assert c.post(f"/jobs/{job['id']}/cancel").status_code == 202
         final = wait_for(c, job["id"], timeout=30)

@@ -86,8 +86,9 @@ def test_flown_path_open_loop_plan_and_plan_slider(server, flight, new_context):
 
 def test_running_loop_shows_the_steps_and_the_flight_so_far(server, new_context):
     with server.client() as c:
-        # 400 periods of 0.1 s: long enough to watch, cancelled at the end.
-        job_id = submit(c, {"case": "flight-level-gust", "closed_loop": {"period": 0.1}})
+        # 4000 periods of 0.01 s (a warm step takes ~10 ms on a quiet machine, so the loop runs for tens
+        # of seconds): long enough to watch, cancelled at the end.
+        job_id = submit(c, {"case": "flight-level-gust", "closed_loop": {"period": 0.01, "max_steps": 4000}})
         ctx, _ = new_context()
         page = ctx.new_page()
         open_viewer(page, f"{server.url}/jobs/{job_id}/viewer/")
@@ -99,7 +100,7 @@ def test_running_loop_shows_the_steps_and_the_flight_so_far(server, new_context)
             found = pattern.search(page.locator("body").inner_text())
             if found:
                 counts.append(int(found.group(1)))
-                assert int(found.group(2)) == 400
+                assert int(found.group(2)) == 4000
             if node_bytes(page, FLOWN_NODES) > 0:
                 flown.append(node_bytes(page, FLOWN_NODES))
             page.wait_for_timeout(300)
@@ -115,7 +116,7 @@ def test_running_loop_shows_the_steps_and_the_flight_so_far(server, new_context)
         listing.goto(server.url + "/")
         listing.wait_for_function(
             "(id) => { const r = document.querySelector(`tr[data-job='${id}']`);"
-            " return r && /step \\d+\\/400/.test(r.innerText); }", arg=job_id, timeout=30000)
+            " return r && /step \\d+\\/4000/.test(r.innerText); }", arg=job_id, timeout=30000)
         assert c.post(f"/jobs/{job_id}/cancel").status_code == 202
         assert wait_for(c, job_id, timeout=60)["status"] == "cancelled"
 
