@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -187,8 +187,9 @@ def merge(arc_solution: Solution, spec: Spec, arcs: dict[int, list[Arc]]) -> Sol
     return sol
 
 
-def switching(parts: list[PhaseSolution], seq: list[Arc], control: str) -> tuple[list[float], list[float]]:
-    """Arc values and switching times, with zero-length arcs and repeated values folded."""
+def switching(parts: Sequence[PhaseSolution | Arc], seq: list[Arc], control: str) -> tuple[list[float], list[float]]:
+    """Arc values and switching times, with zero-length arcs and repeated values folded; ``parts``
+    give each arc's span (its solved phase, or the arc itself)."""
     values: list[float] = []
     times: list[float] = []
     for part, arc in zip(parts, seq):

@@ -46,7 +46,7 @@ from ..stdio import stdout_to_stderr
 from ..model import Model, parameter_vector
 from ..transcription import NLPResult, PhaseMesh, Scales, Transcription
 from . import structure
-from .arcs import Arc, arc_name, arc_spec, fold_equal, merge
+from .arcs import Arc, arc_name, arc_spec, fold_equal, merge, switching
 
 #: Part of the remaining wall time Bonmin may use; the rest is for the polish and the report.
 #: (Bonmin's time_limit is checked between nodes and counts CPU seconds: on a loaded machine the
@@ -184,15 +184,7 @@ def grid_arcs(spec: Spec, sol: Solution, model: Model) -> dict[int, list[Arc]]:
 
 
 def _discrete(phase: str, seq: list[Arc], control: str) -> DiscreteControl:
-    values: list[float] = []
-    times: list[float] = []
-    for arc in seq:
-        v = arc.values[control]
-        if values and values[-1] == v:
-            continue
-        if values:
-            times.append(arc.t0)
-        values.append(v)
+    values, times = switching(seq, seq, control)  # an arc carries its own span
     return DiscreteControl(phase=phase, values=values, switching_times=times, switches=len(times))
 
 
