@@ -49,6 +49,9 @@ class PhaseModel:
     integrators: dict[tuple[int, float], ca.Function] = field(default_factory=dict)
     #: the node function's derivative blocks (solvers.transcription.node_blocks), made on first use
     blocks: Any = None
+    #: the node function's integrands alone, (x, u, t, t0, tf, s, p) -> q, made on first use
+    #: (the objective needs no dynamics: solvers.transcription)
+    integrand: Any = None
 
     @property
     def nx(self) -> int:

@@ -103,6 +103,9 @@ class NLPResult:
     success: bool
 
 
+_F, _G = ca.nlpsol_out().index("f"), ca.nlpsol_out().index("g")
+
+
 class _Progress(ca.Callback):
     """IPOPT iteration callback: reports objective and primal infeasibility."""
 
@@ -131,23 +134,23 @@ class _Progress(ca.Callback):
         return "ret"
 
     def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        # Only what a report needs: every input costs a conversion per IPOPT iteration (with all
+        # six, 70 us an iteration on a 125-variable NLP, as much as its derivatives).
         n = ca.nlpsol_out(i)
-        if n in ("f",):
+        if n == "f":
             return ca.Sparsity.dense(1)
-        if n in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.nw)
-        if n in ("g", "lam_g"):
+        if n == "g":
             return ca.Sparsity.dense(self.ng)
-        return ca.Sparsity.dense(self.np_) if n == "lam_p" else ca.Sparsity(0, 0)
+        return ca.Sparsity(0, 0)
 
     def eval(self, arg: list[Any]) -> list[Any]:
         self.iteration += 1
         if time.perf_counter() > self.deadline:
             return [1]  # IPOPT stops: User_Requested_Stop
         if self.report is not None:
-            g = np.asarray(arg[ca.nlpsol_out().index("g")]).ravel()
+            g = np.asarray(arg[_G]).ravel()
             viol = np.maximum(self.lbg - g, 0) + np.maximum(g - self.ubg, 0)
-            f = float(arg[ca.nlpsol_out().index("f")]) * self.J_scale * self.sign
+            f = float(arg[_F]) * self.J_scale * self.sign
             self.report({"kind": "nlp", "nlp_iteration": self.iteration, "objective": f,
                          "infeasibility": float(viol.max()) if viol.size else 0.0})
         return [0]
@@ -160,19 +163,26 @@ class Transcription:
         t_start = time.perf_counter()
         self.model = model
         self.degrees = degrees
-        #: per phase: the node function's scaled arguments in this graph (for its derivative blocks)
-        self._node_args: list[tuple[Any, ...]] = []
-
-        def mapped(i: int, N: int, scaled: tuple[Any, ...], unscaled: tuple[Any, ...]) -> tuple[Any, ...]:
-            self._node_args.append(scaled)
-            return model.phases[i].node.map(N)(*unscaled)
-
-        w, p, J, g, values, quads = self._graph(mapped)
-        self.quad_fun = ca.Function("quad", [w, p], [quads]) if quads.numel() else None
-        self._values = values  # the node outputs, per phase vertcat(F, G, Q), ny x N
+        # The NLP is written once, with the node outputs Y (every phase's f, g, q at its nodes) as
+        # symbols: the "rest" (defects, scaling, quadratures, links, events, objective), whose
+        # derivatives _assembled_derivatives takes; IPOPT's NLP is the rest inlined with Y the node
+        # function mapped over the nodes.
+        w, p, f, g, quads, Y, args = self._graph()
+        self._rest = (w, p, Y, f, g)
         self.nw, self.ng, self.np = w.numel(), g.numel(), p.numel()
+        #: per phase: the node function's scaled arguments in this graph (for its derivative blocks)
+        self._node_args = [scaled for scaled, _ in args]
+        self._values = [ca.vertcat(*pm.node.map(lay.N)(*unscaled))
+                        for pm, lay, (_, unscaled) in zip(model.phases, self.layouts, args)]
+        self._Yval = ca.vertcat(*[ca.vec(v) for v in self._values]) if self._values else ca.MX(0, 1)
+        rest = ca.Function("rest", [w, p, Y], [f, g, quads], {"always_inline": True})
+        _, g, quads = rest(w, p, self._Yval)
+        # The objective depends on the nodes through the integrals alone: there the integrands
+        # are evaluated without the dynamics (on the bunt half the cost of IPOPT's nlp_f and grad_f).
+        f = ca.Function("rest_f", [w, p, Y], [f], {"always_inline": True})(w, p, self._integrands(args))
+        self.quad_fun = ca.Function("quad", [w, p], [quads]) if quads.numel() else None
         self.callback = _Progress(self.nw, self.ng, self.np)
-        self._nlp = {"x": w, "p": p, "f": J, "g": g}
+        self._nlp = {"x": w, "p": p, "f": f, "g": g}
         self._derivatives: dict[str, ca.Function] | None = None  # jac_g and hess_lag, on demand
         #: one IPOPT instance per option set (cold, warm, warm with multipliers), built on demand
         self._solvers: dict[str, Any] = {}
@@ -180,10 +190,18 @@ class Transcription:
         self.build_seconds = time.perf_counter() - t_start
         self._unbilled = self.build_seconds  # the graph's time, counted with the first instance
 
-    def _graph(self, node_outputs: Callable[..., tuple[Any, ...]]) -> tuple[Any, ...]:
-        """The NLP's (w, p, f, g), its node outputs and its integrals, with ``node_outputs(i, N,
-        scaled, unscaled)`` giving phase i's (F, G, Q) at its N collocation nodes (``scaled``: the
-        node variables as in w and the scales; ``unscaled``: the node function's arguments)."""
+    def _integrands(self, args: list[tuple[Any, ...]]) -> Any:
+        """Y with only its integrand rows (the others structurally zero)."""
+        parts = []
+        for pm, lay, (_, unscaled) in zip(self.model.phases, self.layouts, args):
+            rest = ca.MX(lay.nx + lay.ng, lay.N)
+            parts.append(ca.vec(ca.vertcat(rest, integrand(pm).map(lay.N)(*unscaled)) if lay.nq else rest))
+        return ca.vertcat(*parts) if parts else ca.MX(0, 1)
+
+    def _graph(self) -> tuple[Any, ...]:
+        """The NLP with the node outputs as symbols: (w, p, f, g, integrals, Y, node arguments),
+        the last per phase (scaled: the node variables as in w and the scales, for the derivative
+        blocks; unscaled: the node function's own arguments)."""
         model, degrees = self.model, self.degrees
         spec_phases = model.phases
         ns = len(model.static_names)
@@ -232,7 +250,7 @@ class Transcription:
             return idx
 
         ends = []
-        values: list[Any] = []
+        args = []
         phase_vars = []
         for i, pm in enumerate(spec_phases):
             pts = degrees[i]
@@ -244,6 +262,8 @@ class Transcription:
             phase_vars.append((Xw, Uw, T0w, TFw, xi, ui, t0i, tfi, N))
         Sw, self.s_index = var(ns, "S")
         S = Sw * ss
+        Ysyms = [ca.MX.sym(f"Y{i}", pm.nx + pm.node.size1_out(1) + pm.node.size1_out(2), phase_vars[i][-1])
+                 for i, pm in enumerate(spec_phases)]
 
         for i, pm in enumerate(spec_phases):
             Xw, Uw, T0w, TFw, xi, ui, t0i, tfi, N = phase_vars[i]
@@ -261,9 +281,9 @@ class Transcription:
             frac_nodes = ca.mtimes(ops.A, fracs[i]).T  # 1 x N phase fractions of the nodes
             h = (tf - t0) * ca.mtimes(ops.B, fracs[i]).T  # 1 x N: dt/dtau of each node's interval
             T = t0 + (tf - t0) * frac_nodes
-            F, G, Q = node_outputs(i, N, (Xs[:, :N], Us, T0w, TFw, Sw, frac_nodes, xs[i], us[i], ts[i], ss, P),
-                                   (X[:, :N], U, T, t0, tf, S, P))
-            values.append(ca.vertcat(F, G, Q))
+            args.append(((Xs[:, :N], Us, T0w, TFw, Sw, frac_nodes, xs[i], us[i], ts[i], ss, P),
+                         (X[:, :N], U, T, t0, tf, S, P)))
+            F, G, Q = Ysyms[i][:nx, :], Ysyms[i][nx:nx + ng, :], Ysyms[i][nx + ng:, :]
             defect = (ca.mtimes(X, ops.DT) - F * ca.repmat(h, nx, 1)) / ca.repmat(xs[i], 1, N)
             d_idx = con(defect)
             defect_idx = d_idx.reshape(N, nx).T
@@ -303,7 +323,8 @@ class Transcription:
         self.event_index = con(E / es) if len(model.event_names) else np.zeros(0, int)
 
         quads = ca.vertcat(*[e[4] for e in ends])
-        return ca.vertcat(*w_parts), ca.vertcat(*p_parts), J / Js, ca.vertcat(*g_parts), values, quads
+        Y = ca.vertcat(*[ca.vec(y) for y in Ysyms]) if Ysyms else ca.MX(0, 1)
+        return ca.vertcat(*w_parts), ca.vertcat(*p_parts), J / Js, ca.vertcat(*g_parts), quads, Y, args
 
     def prepare(self, ipopt: dict[str, Any]) -> float:
         """Select the IPOPT instance for ``ipopt`` (building it when new); the seconds spent building."""
@@ -318,6 +339,7 @@ class Transcription:
         if self._derivatives is None:
             self._derivatives = self._assembled_derivatives()
         opts["jac_g"] = self._derivatives["jac_g"]
+        opts["grad_f"] = self._derivatives["grad_f"]
         if ipopt.get("hessian_approximation", "exact") == "exact":
             opts["hess_lag"] = self._derivatives["hess_lag"]
         self.solver = self._solvers[key] = ca.nlpsol("nlp", "ipopt", self._nlp, opts)
@@ -325,7 +347,8 @@ class Transcription:
         return seconds
 
     def _assembled_derivatives(self) -> dict[str, ca.Function]:
-        """The constraint Jacobian and the Lagrangian's Hessian from per-node SX blocks.
+        """The objective's gradient, the constraint Jacobian and the Lagrangian's Hessian from
+        per-node SX blocks.
 
         CasADi's AD through the mapped node function evaluates directional derivatives with
         numeric seeds, most of them zero: on the bunt (1850 variables) 7-9 ms for the Hessian and
@@ -333,34 +356,35 @@ class Transcription:
         expanded to SX (whose construction takes 1.4 s a mesh).  Here the node function's exact
         Jacobian and Hessian blocks (SX, generated once per phase model: :func:`node_blocks`)
         are mapped over the nodes, and the rest of the NLP, cheap and nearly linear, is
-        differentiated with the node outputs Y as independent symbols (and expanded to SX):
+        differentiated with the node outputs Y as independent symbols:
         ``jac g = dg/dw + dg/dY dY/dw``, ``H = E' H_R E + sum_k mu_k d2Y_k`` with
-        ``E = [I; dY/dw]``, ``H_R`` the Hessian of the rest in (w, Y), ``mu = dL/dY``."""
+        ``E = [I; dY/dw]``, ``H_R`` the Hessian of the rest in (w, Y), ``mu = dL/dY``; and
+        ``grad f = df/dw + dY/dw' df/dY``, the last term (integrals in the objective) by a reverse
+        sweep of each node's block, not by the Jacobian blocks (nor by CasADi's AD through the map:
+        on the bunt 1 ms an IPOPT iteration)."""
         w, p = self._nlp["x"], self._nlp["p"]
         ys = [v.numel() for v in self._values]
-        Ysym = ca.MX.sym("Y", int(sum(ys)))
         offsets = np.concatenate([[0], np.cumsum(ys)]).astype(int)
-
-        def symbolic(i: int, N: int, scaled: tuple[Any, ...], unscaled: tuple[Any, ...]) -> tuple[Any, ...]:
-            pm = self.model.phases[i]
-            Y = ca.reshape(Ysym[int(offsets[i]):int(offsets[i + 1])], -1, N)
-            nx, ng = pm.nx, pm.node.size1_out(1)
-            return Y[:nx, :], Y[nx:nx + ng, :], Y[nx + ng:, :]
-
-        saved = (self.layouts, self.link_index, self.event_index, self.s_index, self._node_args)
-        w2, p2, f2, g2, _, _ = self._graph(symbolic)
-        self.layouts, self.link_index, self.event_index, self.s_index, self._node_args = saved
-        Yval = ca.vertcat(*[ca.vec(v) for v in self._values])
+        w2, p2, Ysym, f2, g2 = self._rest
+        Yval = self._Yval
         lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
         z2 = ca.vertcat(w2, Ysym)
         L2 = lf * f2 + ca.dot(lg, g2)
         H_R = ca.hessian(L2, z2)[0]
-        rest_jac = ca.Function("rest_jac", [w2, p2, Ysym], [ca.jacobian(g2, w2), ca.jacobian(g2, Ysym)]).expand()
-        rest_hess = ca.Function("rest_hess", [w2, p2, Ysym, lf, lg], [ca.gradient(L2, Ysym), H_R]).expand()
+        # (Not expanded to SX: the MX derivatives of the rest evaluate as fast per IPOPT iteration and
+        # expanding them cost 20 of the 30 ms of brachistochrone 100x3's build, 0.08 s of the bunt's.)
+        rest_jac = ca.Function("rest_jac", [w2, p2, Ysym], [ca.jacobian(g2, w2), ca.jacobian(g2, Ysym)])
+        rest_hess = ca.Function("rest_hess", [w2, p2, Ysym, lf, lg], [ca.gradient(L2, Ysym), H_R])
         # Node blocks, scattered into w.
-        jr, jc, jnz, hr, hc, hnz = [], [], [], [], [], []
+        jr, jc, jnz, hr, hc, hnz, gr, gnz = [], [], [], [], [], [], [], []
         Jw, JY = rest_jac(w, p, Yval)
         mu_all, H_rest = rest_hess(w, p, Yval, lf, lg)
+        with_Y = ca.depends_on(f2, Ysym)  # the objective has integrals
+        if with_Y:
+            gw, gY = ca.Function("rest_grad", [w2, p2, Ysym], [ca.gradient(f2, w2), ca.gradient(f2, Ysym)]).expand()(
+                w, p, Yval)
+        else:
+            gw = ca.Function("rest_grad", [w2, p2], [ca.gradient(f2, w2)]).expand()(w, p)
         for i, (pm, lay, args) in enumerate(zip(self.model.phases, self.layouts, self._node_args)):
             blocks = node_blocks(pm)
             N = lay.N
@@ -378,13 +402,22 @@ class Transcription:
             hr.append(np.minimum(a, b))
             hc.append(np.maximum(a, b))
             hnz.append(ca.vec(H_nz))
+            if with_Y and lay.nq:
+                gr.append(vmap.ravel(order="F"))
+                mu_q = ca.reshape(gY[int(offsets[i]):int(offsets[i + 1])], ny, N)[ny - lay.nq:, :]
+                gnz.append(ca.vec(blocks.grad.map(N)(*args, mu_q)))
         nY = int(offsets[-1])
         dY = _sparse(np.concatenate(jr), np.concatenate(jc), ca.vertcat(*jnz), nY, self.nw)
         H_nodes = _sparse(np.concatenate(hr), np.concatenate(hc), ca.vertcat(*hnz), self.nw, self.nw)
         E = ca.vertcat(ca.MX.eye(self.nw), dY)
         H = ca.triu(ca.mtimes(E.T, ca.mtimes(H_rest, E))) + H_nodes
         jac = Jw + ca.mtimes(JY, dY)
-        return {"jac_g": ca.Function("nlp_jac_g", [w, p], [self._nlp["g"], jac]),
+        grad = gw
+        if gr:
+            rows = np.concatenate(gr)
+            grad = grad + _sparse(rows, np.zeros_like(rows), ca.vertcat(*gnz), self.nw, 1)
+        return {"grad_f": ca.Function("nlp_grad_f", [w, p], [self._nlp["f"], grad]),
+                "jac_g": ca.Function("nlp_jac_g", [w, p], [self._nlp["g"], jac]),
                 "hess_lag": ca.Function("nlp_hess_l", [w, p, lf, lg], [ca.triu(H)])}
 
     # ------------------------------------------------------------------ packing
@@ -441,10 +474,12 @@ class NodeBlocks:
     """A phase's node function on the node variables as they sit in w, v = (x, u, t0, tf, S)
     (scaled; arguments ``(x, u, t0, tf, S, node fraction, x scales, u scales, t scale, S scales,
     P)``): the nonzeros of its Jacobian d(f, g, q)/dv and of the lower triangle of the Hessian
-    of mu . (f, g, q) (one more argument, mu), with their (row, column) positions."""
+    of mu . (f, g, q) (one more argument, mu), with their (row, column) positions, and the
+    gradient of mu_q . q (the integrands alone)."""
 
     jac: ca.Function
     hess: ca.Function
+    grad: ca.Function  # (arguments, mu_q) -> d(mu_q . q)/dv, dense: the integrands' reverse sweep
     jac_rows: np.ndarray
     jac_cols: np.ndarray
     hess_rows: np.ndarray
@@ -465,6 +500,7 @@ def node_blocks(pm: Any) -> NodeBlocks:
     Y = ca.vertcat(F, G, Q)
     v = ca.vertcat(x, u, t0, tf, S)
     mu = ca.SX.sym("mu", Y.numel())
+    mu_q = ca.SX.sym("mu_q", Q.numel())
     Jac = ca.jacobian(Y, v)
     Hess = ca.tril(ca.hessian(ca.dot(mu, Y), v)[0])
     args = [x, u, t0, tf, S, frac, xs, us, ts, ss, P]
@@ -472,8 +508,17 @@ def node_blocks(pm: Any) -> NodeBlocks:
     hr, hc = Hess.sparsity().get_triplet()
     pm.blocks = NodeBlocks(ca.Function(f"jac_{pm.name}", args, [_nonzeros(Jac)]),
                            ca.Function(f"hess_{pm.name}", args + [mu], [_nonzeros(Hess)]),
+                           ca.Function(f"grad_{pm.name}", args + [mu_q], [ca.densify(ca.gradient(ca.dot(mu_q, Q), v))]),
                            np.asarray(jr, int), np.asarray(jc, int), np.asarray(hr, int), np.asarray(hc, int))
     return pm.blocks
+
+
+def integrand(pm: Any) -> ca.Function:
+    """The phase's node function with its integrands alone (cached on the model)."""
+    if pm.integrand is None:
+        syms = [ca.SX.sym(f"a{k}", pm.node.sparsity_in(k)) for k in range(pm.node.n_in())]
+        pm.integrand = ca.Function(f"integrand_{pm.name}", syms, [pm.node(*syms)[2]])
+    return pm.integrand
 
 
 def _nonzeros(M: ca.SX) -> ca.SX:
