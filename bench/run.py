@@ -50,6 +50,7 @@ SCRIPTS = {"baseline": "casadi_lgr.py", "costate": "costate_peer.py", "rockit": 
            "pycollo": "pycollo_peer.py"}
 REFINE = ["f8", "goddard"]
 SECOND = [("bunt", "W 0.5 -> 0.75", [{"W": 0.5}, {"W": 0.75}]),
+          ("bunt", "W 0.5 -> 0.55", [{"W": 0.5}, {"W": 0.55}]),
           ("f8", "x1(0) 26.7 deg -> 0.4655 (relaxed)", [{"x1_0": F8_X0}, {"x1_0": 0.4655}]),
           ("goddard-param", "Tc 3.5 -> 3.4", [{"Tc": 3.5}, {"Tc": 3.4}])]
 BATCH_TIMEOUT = 900.0
@@ -486,7 +487,8 @@ def summary(raw, fixed_cases, refine_cases, bunt_case, second_cases, second) -> 
     pairs = []
     for (p, label, _), c in zip(second, second_cases):
         ok = [r for r in sd.get(key(c), []) if "error" not in r]
-        pairs.append((NAMES[p], med(_ratios([r["first"]["wall"] for r in ok], [r["wall"] for r in ok]))))
+        name = NAMES[p] if sum(q == p for q, _, _ in second) == 1 else f"{NAMES[p]} {label}"
+        pairs.append((name, med(_ratios([r["first"]["wall"] for r in ok], [r["wall"] for r in ok]))))
     txt, v = worst(pairs, False)
     rows.append(("second solve: first / second (warm-started from the first)", ">= 5", txt, v is not None and v >= 5))
     L = ["### Against issue 3's targets", "", "Worst case over the problems of each row (median of the "
