@@ -42,9 +42,12 @@ REFINE = {**WARM, "warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
           "warm_start_mult_bound_push": 1e-9}
 #: A start from an earlier solve's own NLP point on the same mesh (its primal and dual values,
 #: same scaling): as close to the optimum as IPOPT can start.  (A smaller barrier parameter than
-#: 1e-9 did not cut Goddard's or F-8's iterations further; on refined meshes 1e-9 instead of 1e-6
-#: halves IPOPT's iterations but moves where the refinement ends, see BENCHMARKS.md.)
+#: 1e-9 did not cut Goddard's or F-8's iterations further.)
 DUAL = {**REFINE, "mu_init": 1e-9}
+#: A refinement whose previous mesh had dynamics errors within this many times the tolerance starts with
+#: DUAL's barrier parameter (the bunt's last refinements 10-14 -> 2-7 IPOPT iterations); earlier,
+#: farther ones with REFINE's (1e-9 there doubled flight-level-climb's iterations on its first meshes).
+NEAR = 10.0
 STARTS = {"cold": COLD, "warm": WARM, "refine": REFINE, "dual": DUAL}
 #: What a solution says when a caller switched the error estimate or the verification off
 #: (a closed-loop re-solve: its plan is flown on a fixed mesh and checked against the plant).
@@ -98,6 +101,7 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
     best: Solution | None = None
     stop = "mesh iteration limit"
     limited = False  # a time or iteration limit ended the run
+    near = False  # the last mesh's dynamics errors were within NEAR times the tolerance
     report({"kind": "stage", "stage": stage or "collocation", "mesh_max_iterations": opts.mesh.max_iterations})
     for it in range(opts.mesh.max_iterations + 1):
         remaining = deadline - time.perf_counter()
@@ -114,7 +118,8 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             w0 = np.clip(np.asarray(restart.w), lbw, ubw)
             duals, start = (np.asarray(restart.lam_w), np.asarray(restart.lam_g)), "dual"
         elif it > 0 and kept is not None:
-            duals, start = transfer_duals(*kept, tr, meshes), "refine"
+            # Near the tolerance the refined mesh's optimum is close: start as from a solved point.
+            duals, start = transfer_duals(*kept, tr, meshes), "dual" if near else "refine"
 
         def nlp_report(e: dict[str, Any], it: int = it) -> None:
             report({**e, "mesh_iteration": it})
@@ -141,6 +146,8 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
                                  classify=it < opts.mesh.max_iterations) for i, pm in enumerate(model.phases)]
             max_err = max(float(e.dynamics.max()) for e in errs)
             max_ratio = max(float(e.ratio.max()) for e in errs)
+            # (a violation between nodes asks for a split there, which moves the optimum little)
+            near = max(float(np.max(e.ratio[~e.by_path], initial=0.0)) for e in errs) <= NEAR
             sol.verification.max_relative_error = max_err
             sol.verification.max_path_violation = max(float(e.path.max()) for e in errs)
         timing["mesh"] += time.perf_counter() - t_mesh

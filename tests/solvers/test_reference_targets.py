@@ -26,10 +26,17 @@ def test_bryson_denham_value_costates_and_multipliers(solve_cli):
     # Stationarity of H = u^2/2 + lam_x v + lam_v u: lam_v = -u; lam_x = 2/(9 l^2) = 18 on the first arc.
     assert np.max(np.abs(lam_v[free] + u[free])) < 1e-6
     assert np.allclose(lam_x[t < 0.3], 18.0, atol=1e-3)
-    # The state bound x <= l is active on the boundary arc: its multiplier is returned and nonzero there.
+    # The state bound x <= l is active on the boundary arc [1/3, 2/3].  It is a second-order state
+    # constraint: its multiplier is a point mass at each junction, where lam_x jumps 18 -> 0 -> -18,
+    # and zero between (Bryson & Ho, sec. 3.11).  Returned as a density at the nodes, it is a spike
+    # at each junction whose integral is the jump.
     mult = np.array(ph.path_multipliers["bounds.x"])
-    arc = (t > 0.36) & (t < 0.64)
-    assert np.all(mult[arc] >= -1e-8) and np.max(mult[arc]) > 1.0
+    assert np.all(mult[(t > 0.3) & (t < 0.7)] >= -1e-8)
+    assert np.allclose(lam_x[(t > 0.36) & (t < 0.64)], 0.0, atol=1e-2)
+    assert np.allclose(lam_x[t > 0.7], -18.0, atol=1e-3)
+    for junction in (1 / 3, 2 / 3):
+        at = (t > junction - 0.03) & (t < junction + 0.03)
+        assert np.trapezoid(mult[at], t[at]) == pytest.approx(18.0, rel=0.2)
     inner = free & (t > 0.01) & (t < 0.99)  # the ends carry the boundary conditions' multipliers
     assert np.allclose(mult[inner], 0.0, atol=1e-4)
 
