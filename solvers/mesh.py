@@ -59,6 +59,14 @@ def integration_matrix(m: int) -> np.ndarray:
     return out
 
 
+@lru_cache(maxsize=64)
+def _estimate_matrices(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The state polynomial of degree n at the n+1 LGR points and +1, the control one at the n+1 points."""
+    tau_hat = radau.lgr(n + 1)[0]
+    return (radau.interpolation_matrix(radau.state_nodes(n), np.append(tau_hat, 1.0)),
+            radau.interpolation_matrix(radau.lgr(n)[0], tau_hat))
+
+
 @dataclass
 class IntervalErrors:
     ratio: np.ndarray  # per interval: max over states/constraints of error / tolerance
@@ -101,8 +109,7 @@ def phase_errors(node: ca.Function, mesh: PhaseMesh, snap: PhaseSnapshot, S: np.
         ks = [k for k, d in enumerate(mesh.points) if d == n]
         m = n + 1
         tau_hat = radau.lgr(m)[0]
-        Ms = radau.interpolation_matrix(radau.state_nodes(n), np.append(tau_hat, 1.0))
-        Mu = radau.interpolation_matrix(radau.lgr(n)[0], tau_hat)
+        Ms, Mu = _estimate_matrices(n)
         Xh, Uh, T = [], [], []
         for k in ks:
             a, b = mesh.fractions[k], mesh.fractions[k + 1]

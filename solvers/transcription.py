@@ -381,10 +381,10 @@ class Transcription:
         mu_all, H_rest = rest_hess(w, p, Yval, lf, lg)
         with_Y = ca.depends_on(f2, Ysym)  # the objective has integrals
         if with_Y:
-            gw, gY = ca.Function("rest_grad", [w2, p2, Ysym], [ca.gradient(f2, w2), ca.gradient(f2, Ysym)]).expand()(
+            gw, gY = ca.Function("rest_grad", [w2, p2, Ysym], [ca.gradient(f2, w2), ca.gradient(f2, Ysym)])(
                 w, p, Yval)
         else:
-            gw = ca.Function("rest_grad", [w2, p2], [ca.gradient(f2, w2)]).expand()(w, p)
+            gw = ca.Function("rest_grad", [w2, p2], [ca.gradient(f2, w2)])(w, p)
         for i, (pm, lay, args) in enumerate(zip(self.model.phases, self.layouts, self._node_args)):
             blocks = node_blocks(pm)
             N = lay.N
@@ -479,7 +479,7 @@ class NodeBlocks:
 
     jac: ca.Function
     hess: ca.Function
-    grad: ca.Function  # (arguments, mu_q) -> d(mu_q . q)/dv, dense: the integrands' reverse sweep
+    grad: ca.Function | None  # (arguments, mu_q) -> d(mu_q . q)/dv, dense: the integrands' reverse sweep
     jac_rows: np.ndarray
     jac_cols: np.ndarray
     hess_rows: np.ndarray
@@ -508,7 +508,8 @@ def node_blocks(pm: Any) -> NodeBlocks:
     hr, hc = Hess.sparsity().get_triplet()
     pm.blocks = NodeBlocks(ca.Function(f"jac_{pm.name}", args, [_nonzeros(Jac)]),
                            ca.Function(f"hess_{pm.name}", args + [mu], [_nonzeros(Hess)]),
-                           ca.Function(f"grad_{pm.name}", args + [mu_q], [ca.densify(ca.gradient(ca.dot(mu_q, Q), v))]),
+                           ca.Function(f"grad_{pm.name}", args + [mu_q], [ca.densify(ca.gradient(ca.dot(mu_q, Q), v))])
+                           if Q.numel() else None,
                            np.asarray(jr, int), np.asarray(jc, int), np.asarray(hr, int), np.asarray(hc, int))
     return pm.blocks
 
@@ -531,15 +532,15 @@ def _sparse(rows: np.ndarray, cols: np.ndarray, nz: Any, nrow: int, ncol: int) -
     """An nrow x ncol MX matrix whose (rows[j], cols[j]) entry is the sum of the nz[j] there."""
     if not len(rows):
         return ca.MX(nrow, ncol)
-    pairs = np.stack([cols, rows])  # column-major order, as CasADi stores nonzeros
-    unique, where = np.unique(pairs, axis=1, return_inverse=True)
+    linear = np.asarray(cols, np.int64) * nrow + np.asarray(rows, np.int64)  # column-major, as CasADi
+    unique, where = np.unique(linear, return_inverse=True)
     where = np.asarray(where).ravel()
-    sp = ca.Sparsity.triplet(nrow, ncol, unique[1].tolist(), unique[0].tolist())
-    if unique.shape[1] == len(rows):
+    sp = ca.Sparsity.triplet(nrow, ncol, (unique % nrow).tolist(), (unique // nrow).tolist())
+    if len(unique) == len(rows):
         order = np.empty(len(rows), int)
         order[where] = np.arange(len(rows))
         return ca.MX(sp, nz[order.tolist()])
-    A = ca.DM.triplet(where.tolist(), list(range(len(rows))), ca.DM.ones(len(rows)), unique.shape[1], len(rows))
+    A = ca.DM.triplet(where.tolist(), list(range(len(rows))), ca.DM.ones(len(rows)), len(unique), len(rows))
     return ca.MX(sp, ca.mtimes(A, nz))
 
 

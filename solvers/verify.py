@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import casadi as ca
@@ -128,13 +129,20 @@ def _samples(pm, ps: PhaseSolution, samples: int) -> tuple[np.ndarray, np.ndarra
     U = np.zeros((Un.shape[0], K, samples))
     for n in sorted(set(pts)):
         ks = np.array([k for k in range(K) if pts[k] == n])
-        Ms = radau.interpolation_matrix(radau.state_nodes(n), tau)  # samples x (n+1)
-        Mc = radau.interpolation_matrix(radau.lgr(n)[0], tau)  # samples x n
+        Ms, Mc = _sample_matrices(n, samples)
         idx = off[ks][:, None] + np.arange(n + 1)[None, :]  # intervals x (n+1)
         X[:, ks, :] = Xn[:, idx] @ Ms.T
         if Un.shape[0]:
             U[:, ks, :] = Un[:, idx[:, :n]] @ Mc.T
     return t, X.reshape(Xn.shape[0], K * samples), U.reshape(Un.shape[0], K * samples)
+
+
+@lru_cache(maxsize=64)
+def _sample_matrices(n: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """The state (samples x (n+1)) and control (samples x n) interpolation matrices at ``samples``
+    evenly spaced interior points of an interval of degree n (constants, like radau's tables)."""
+    tau = np.linspace(-1.0, 1.0, samples + 2)[1:-1]
+    return radau.interpolation_matrix(radau.state_nodes(n), tau), radau.interpolation_matrix(radau.lgr(n)[0], tau)
 
 
 def _between_nodes(pm, ps: PhaseSolution, b, S, P, samples: int, spec: Spec, index: int):
