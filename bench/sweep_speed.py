@@ -2,7 +2,7 @@
 Table 3) through the same live service with 2 workers.
 
     python bench/sweep_speed.py [--repeat 2]                   # prints a table
-    python bench/sweep_speed.py --update BENCHMARKS.md        # also rewrites its '## Sweeps' section
+    python bench/sweep_speed.py --update BENCHMARKS.md        # also the in-process table; rewrites '## Sweeps'
     python bench/sweep_speed.py --in-process [--repeat 2]     # the solver alone, no service
 
 * sweep: ``POST /sweeps`` (one unit of work on one worker: continuation from solved neighbours,
@@ -72,34 +72,56 @@ def run_jobs(c: httpx.Client) -> tuple[float, list[float | None], list[float]]:
             [(done[i]["result"] or {}).get("seconds") or 0.0 for i in ids])
 
 
-def in_process(repeat: int) -> None:
-    """The solver alone, in this process: ``solve_sweep`` with 1 and 2 processes against the five
-    cold solves one after the other (each after ``cache.clear()``), alternating; prints the walls."""
+#: The in-process grids: the issue's (Table 3) and a fine one around the library's W = 0.5,
+#: where neighbours are close (what continuation is for).
+GRIDS = {"Table 3, W = 0 .. 1 step 0.25": W, "fine, W = 0.4 .. 0.6 step 0.05": [0.4, 0.45, 0.5, 0.55, 0.6]}
+
+
+def in_process(repeat: int) -> str:
+    """The solver alone, in this process: per grid, ``solve_sweep`` with 1 and 2 processes against
+    five cold solves one after the other (each after ``cache.clear()``), alternating; the sweep's
+    solves counted (a ``stage`` event each).  Returns the markdown table."""
     from problems import library
     from solvers import cache, solve
     from solvers.sweep import solve_sweep
 
     spec = library.get("bunt")
-    rows: dict[str, list[float]] = {"sweep, 1 process": [], "sweep, 2 processes": [], "5 cold solves": []}
-    for k in range(repeat):
-        for n in (1, 2):
-            cache.clear()
+    lines = ["| grid | sweep, 1 process | sweep, 2 processes | 5 cold solves | cold / sweep (1, 2 processes) "
+             "| solves by the sweep | members where the cold solve ends in a worse optimum |",
+             "|---|---|---|---|---|---|---|"]
+    for label, grid in GRIDS.items():
+        walls: dict[str, list[float]] = {"1": [], "2": [], "cold": []}
+        solves, worse = 0, ""
+        for k in range(repeat):
+            for n in (1, 2):
+                count = [0]
+
+                def progress(i: int, e: dict, count: list[int] = count) -> None:
+                    count[0] += e.get("kind") == "stage"
+
+                cache.clear()
+                t0 = time.perf_counter()
+                members = solve_sweep(spec, [{"W": w} for w in grid], processes=n, progress=progress)
+                walls[str(n)].append(time.perf_counter() - t0)
+                solves = count[0]
+                print(f"{label} rep {k + 1} sweep/{n}: {walls[str(n)][-1]:.2f} s, {solves} solves, J",
+                      [f"{m.objective:.6g}" for m in members], file=sys.stderr)
             t0 = time.perf_counter()
-            members = solve_sweep(spec, [{"W": w} for w in W], processes=n)
-            rows[f"sweep, {n} process" + ("es" if n > 1 else "")].append(time.perf_counter() - t0)
-            print(f"rep {k + 1} sweep/{n}: {rows[list(rows)[n - 1]][-1]:.2f} s, J",
-                  [f"{m.objective:.6g}" for m in members], file=sys.stderr)
-        t0 = time.perf_counter()
-        for w in W:
-            cache.clear()
-            solve(spec, parameters={"W": w})
-        rows["5 cold solves"].append(time.perf_counter() - t0)
-        print(f"rep {k + 1} 5 cold: {rows['5 cold solves'][-1]:.2f} s", file=sys.stderr)
-    for name, v in rows.items():
-        print(f"| {name} | {statistics.median(v):.2f} s | " + ", ".join(f"{x:.2f}" for x in v) + " |")
-    for n in ("sweep, 1 process", "sweep, 2 processes"):
-        r = [c / s for c, s in zip(rows["5 cold solves"], rows[n])]
-        print(f"| 5 cold solves / {n} | {statistics.median(r):.2f}x | " + ", ".join(f"{x:.2f}" for x in r) + " |")
+            cold = []
+            for w in grid:
+                cache.clear()
+                cold.append(solve(spec, parameters={"W": w}).objective)
+            walls["cold"].append(time.perf_counter() - t0)
+            worse = ", ".join(f"W = {w:g} ({c:.4g} vs {m.objective:.4g})" for w, c, m in zip(grid, cold, members)
+                              if c > m.objective * (1 + 1e-6)) or "none"
+            print(f"{label} rep {k + 1} 5 cold: {walls['cold'][-1]:.2f} s", file=sys.stderr)
+        med = {key: statistics.median(v) for key, v in walls.items()}
+        ratios = [statistics.median([c / s for c, s in zip(walls["cold"], walls[n])]) for n in ("1", "2")]
+        lines.append(f"| {label} | {med['1']:.2f} s | {med['2']:.2f} s | {med['cold']:.2f} s | "
+                     f"{ratios[0]:.2f}x, {ratios[1]:.2f}x | {solves} | {worse} |")
+    table = "\n".join(lines)
+    print(table)
+    return table
 
 
 def main() -> int:
@@ -149,6 +171,7 @@ def main() -> int:
                       for w, a, b, f in zip(W, J_s, J_j, found)])
     print(jt)
     if args.update:
+        inproc = in_process(args.repeat)
         body = (f"`python bench/sweep_speed.py --repeat {args.repeat}` on {datetime.now().date()}: {machine()}. "
                 "One real `costate serve` with 2 workers over loopback HTTP. The sweep is one unit of work "
                 "on one worker (members by continuation from solved neighbours, warm-started primal and "
@@ -160,7 +183,10 @@ def main() -> int:
                 + ", ".join(f"{a / b:.2f}" for a, b in zip(jobs, sweeps)) + f"); load average {load:.1f} when "
                 "the run started (the machine is shared).\n\n" + table + "\n\n"
                 "Objectives of the last repetition (Table 3 prints J = 2.32, 3.31, 4.02, 4.71, 5.37 e5):\n\n" + jt
-                + "\n\nThe issue asks for >= 3x; the ratio above is what this machine gives.")
+                + "\n\nThe issue asks for >= 3x; the ratio above is what this machine gives.\n\n"
+                "The solver alone, in this process, right after (`--in-process`: `solve_sweep` with 1 and 2 "
+                "processes against five cold solves in a row, each after `solvers.cache.clear()`; medians of "
+                f"{args.repeat} repetition(s)); the fine grid is where neighbours are close:\n\n" + inproc)
         write_section(Path(args.update), f"{SECTION}\n\n{body}")
     return 0
 
