@@ -148,11 +148,11 @@ class _Progress(ca.Callback):
         if time.perf_counter() > self.deadline:
             return [1]  # IPOPT stops: User_Requested_Stop
         if self.report is not None:
-            g = np.asarray(arg[_G]).ravel()
-            viol = np.maximum(self.lbg - g, 0) + np.maximum(g - self.ubg, 0)
+            g = np.array(arg[_G].nonzeros())  # (twice as fast as DM.full() here)
+            # lbg <= ubg: the violation of a constraint is the largest of lbg - g, g - ubg and 0
+            inf = max(float(np.maximum(self.lbg - g, g - self.ubg).max()), 0.0) if g.size else 0.0
             f = float(arg[_F]) * self.J_scale * self.sign
-            self.report({"kind": "nlp", "nlp_iteration": self.iteration, "objective": f,
-                         "infeasibility": float(viol.max()) if viol.size else 0.0})
+            self.report({"kind": "nlp", "nlp_iteration": self.iteration, "objective": f, "infeasibility": inf})
         return [0]
 
 
@@ -228,6 +228,8 @@ class Transcription:
         # ---- decision variables
         w_parts: list[ca.MX] = []
         self.layouts: list[PhaseLayout] = []
+        #: per phase (x scales, t scale, half interval fractions): the defects' bilinear terms F h
+        self._bilinear: list[tuple[Any, Any, Any]] = []
         n_w = 0
 
         def var(n: int, name: str) -> tuple[ca.MX, np.ndarray]:
@@ -279,7 +281,9 @@ class Transcription:
             X = Xs * ca.repmat(xs[i], 1, N + 1)
             U = Us * ca.repmat(us[i], 1, N) if nu else ca.MX(0, N)
             frac_nodes = ca.mtimes(ops.A, fracs[i]).T  # 1 x N phase fractions of the nodes
-            h = (tf - t0) * ca.mtimes(ops.B, fracs[i]).T  # 1 x N: dt/dtau of each node's interval
+            half = ca.mtimes(ops.B, fracs[i]).T  # 1 x N: half the phase fraction of each node's interval
+            h = (tf - t0) * half  # 1 x N: dt/dtau of each node's interval
+            self._bilinear.append((xs[i], ts[i], half))
             T = t0 + (tf - t0) * frac_nodes
             args.append(((Xs[:, :N], Us, T0w, TFw, Sw, frac_nodes, xs[i], us[i], ts[i], ss, P),
                          (X[:, :N], U, T, t0, tf, S, P)))
@@ -368,9 +372,8 @@ class Transcription:
         w2, p2, Ysym, f2, g2 = self._rest
         Yval = self._Yval
         lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
-        z2 = ca.vertcat(w2, Ysym)
         L2 = lf * f2 + ca.dot(lg, g2)
-        H_R = ca.hessian(L2, z2)[0]
+        H_R = self._rest_hessian(ys, offsets, lf, lg)
         # (Not expanded to SX: the MX derivatives of the rest evaluate as fast per IPOPT iteration and
         # expanding them cost 20 of the 30 ms of brachistochrone 100x3's build, 0.08 s of the bunt's.)
         rest_jac = ca.Function("rest_jac", [w2, p2, Ysym], [ca.jacobian(g2, w2), ca.jacobian(g2, Ysym)])
@@ -419,6 +422,53 @@ class Transcription:
         return {"grad_f": ca.Function("nlp_grad_f", [w, p], [self._nlp["f"], grad]),
                 "jac_g": ca.Function("nlp_jac_g", [w, p], [self._nlp["g"], jac]),
                 "hess_lag": ca.Function("nlp_hess_l", [w, p, lf, lg], [ca.triu(H)])}
+
+    def _rest_hessian(self, ys: list[int], offsets: np.ndarray, lf: Any, lg: Any) -> Any:
+        """The Hessian of the rest's Lagrangian in z = (w, Y), without CasADi's Hessian of the whole
+        rest (its sparsity and star colouring alone cost 12 of Goddard 200x3's 17 ms).  The rest is
+        linear but for (a) the defects' terms -F h / xs, h = (tf - t0) ts half, bilinear in F and
+        (t0, tf): written out here; and (b) the objective and the events, functions of the phases'
+        end states, times, integrals (bilinear in the integrands and the times) and static
+        parameters: differentiated by CasADi in those few variables alone."""
+        w2, p2, Ysym, f2, g2 = self._rest
+        nz = self.nw + int(offsets[-1])
+        # (a) the defects: d2/dF_jk dt0 = -d2/dF_jk dtf = lg_jk ts half_k / xs_j, i.e. per phase the
+        # symmetric rank-two v d' + d v' with v those values at the F entries and d = e_t0 - e_tf
+        H = ca.MX(nz, nz)
+        for i, (lay, (xs, ts, half)) in enumerate(zip(self.layouts, self._bilinear)):
+            N, nx, ny = lay.N, lay.nx, ys[i] // lay.N if lay.N else 0
+            if not (N and nx):
+                continue
+            d = lay.defect.ravel(order="F")  # (a contiguous block of g)
+            c = lg[int(d[0]):int(d[-1]) + 1] * ca.vec(ts * ca.repmat(half, nx, 1) / ca.repmat(xs, 1, N))
+            zF = (self.nw + offsets[i] + np.arange(N)[None, :] * ny + np.arange(nx)[:, None]).ravel(order="F")
+            v = ca.mtimes(ca.DM.triplet(zF.tolist(), list(range(len(zF))), ca.DM.ones(len(zF)), nz, len(zF)), c)
+            e = ca.DM.triplet([lay.t0, lay.tf], [0, 0], ca.DM([1.0, -1.0]), nz, 1)
+            H = H + ca.mtimes(v, e.T) + ca.mtimes(e, v.T)
+        # (b) the objective and the events, in the end variables
+        zi = [np.asarray(self.s_index, int)]
+        for i, lay in enumerate(self.layouts):
+            zi += [lay.x[:, 0], lay.x[:, lay.N], [lay.t0, lay.tf]]
+            if lay.nq:
+                ny = ys[i] // lay.N
+                zi.append((self.nw + offsets[i] + np.arange(lay.N)[None, :] * ny
+                           + (ny - lay.nq + np.arange(lay.nq))[:, None]).ravel(order="F"))
+        zi = np.unique(np.concatenate([np.asarray(z, int).ravel() for z in zi]))
+        Sel = ca.DM.triplet(zi.tolist(), list(range(len(zi))), ca.DM.ones(len(zi)), nz, len(zi))  # z = Sel zc
+        zc = ca.MX.sym("zc", len(zi))
+        z = ca.mtimes(Sel, zc)
+        ev = self.event_index.tolist()
+        end = lf * f2 + (ca.dot(lg[ev], g2[ev]) if ev else 0)
+        end = ca.Function("end", [w2, p2, Ysym, lf, lg], [end], {"always_inline": True})(
+            z[:self.nw], p2, z[self.nw:], lf, lg)
+        # (small: in SX; zc enters it only through the end variables, which Sel zc holds at zi)
+        end = ca.Function("end", [zc, p2, lf, lg], [end]).expand()
+        a = [ca.SX.sym(f"a{k}", end.sparsity_in(k)) for k in range(4)]
+        Hc = ca.hessian(end(*a)[0], a[0])[0]
+        if not Hc.nnz():
+            return H
+        Hc = ca.Function("Hc", a, [Hc])(ca.vertcat(w2, Ysym)[zi.tolist()], p2, lf, lg)
+        return H + ca.mtimes(ca.mtimes(Sel, Hc), Sel.T)
 
     # ------------------------------------------------------------------ packing
     def parameters(self, P: list[float], meshes: list[PhaseMesh], sc: Scales) -> np.ndarray:
