@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from typing import Any, Callable
 
+import casadi as ca
 import numpy as np
 
 from problems.options import Options
@@ -48,7 +49,14 @@ DUAL = {**REFINE, "mu_init": 1e-9}
 #: DUAL's barrier parameter (the bunt's last refinements 10-14 -> 2-7 IPOPT iterations); earlier,
 #: farther ones with REFINE's (1e-9 there doubled flight-level-climb's iterations on its first meshes).
 NEAR = 10.0
-STARTS = {"cold": COLD, "warm": WARM, "refine": REFINE, "dual": DUAL}
+#: A restart from another solve whose point is far from stationary at this solve's parameters (dual
+#: infeasibility above FAR: the objective's weights changed) starts with a larger barrier parameter, so
+#: that the multipliers can move: the bunt W 0.5 -> 0.75 or 0.25 (dual infeasibility 1.8) took 45 and 57
+#: IPOPT iterations with 1e-9, 21 and 18 with 1e-6; where the change is to bounds or initial states
+#: (Goddard's thrust bound, F-8's x1(0): dual infeasibility < 1e-3) 1e-9 is better (5 against 16).
+FAR = 0.1
+MOVED = {**DUAL, "mu_init": 1e-6}
+STARTS = {"cold": COLD, "warm": WARM, "refine": REFINE, "dual": DUAL, "moved": MOVED}
 #: What a solution says when a caller switched the error estimate or the verification off
 #: (a closed-loop re-solve: its plan is flown on a fixed mesh and checked against the plant).
 UNESTIMATED = "fixed mesh, its error not estimated (mesh.estimate = false)"
@@ -56,8 +64,9 @@ SKIPPED = "not verified (verification.mode = off): no re-simulation, no between-
 
 
 def ipopt_options(opts: Options, start: str) -> dict[str, Any]:
-    """IPOPT's options for a ``start``: "cold", "warm" (a primal guess near the optimum), "refine" or
-    "dual" (primal and dual values of a solved mesh)."""
+    """IPOPT's options for a ``start``: "cold", "warm" (a primal guess near the optimum), "refine",
+    "dual" (primal and dual values of a solved mesh) or "moved" (those of another solve, far from
+    stationary here)."""
     o: dict[str, Any] = {
         "tol": opts.nlp.tolerance,
         "acceptable_tol": opts.nlp.acceptable_tolerance,
@@ -125,6 +134,8 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             report({**e, "mesh_iteration": it})
 
         built = tr.prepare(ipopt_options(opts, start))
+        if it == 0 and start == "dual" and _dual_infeasibility(tr.solver, w0, *duals, p) > FAR:
+            built += tr.prepare(ipopt_options(opts, "moved"))
         res = tr.solve(w0, lbw, ubw, lbg, ubg, p, scales.J, sign, deadline, report=nlp_report, duals=duals)
         if duals is not None and res.status not in ("optimal", "acceptable"):
             # The earlier point's multipliers misled IPOPT: the same mesh from its primal point alone.
@@ -274,6 +285,15 @@ def _node_weights(mesh: PhaseMesh) -> np.ndarray:
 def _node_halfwidths(mesh: PhaseMesh) -> np.ndarray:
     return np.concatenate([np.full(n, (mesh.fractions[k + 1] - mesh.fractions[k]) / 2)
                            for k, n in enumerate(mesh.points)])
+
+
+def _dual_infeasibility(solver: ca.Function, w: np.ndarray, lam_w: np.ndarray, lam_g: np.ndarray,
+                        p: np.ndarray) -> float:
+    """max |grad f + J' lam_g + lam_w| at (w, p): how far a primal-dual point is from stationary."""
+    _, grad = solver.get_function("nlp_grad_f")(w, p)
+    _, jac = solver.get_function("nlp_jac_g")(w, p)
+    stat = np.asarray(grad).ravel() + np.asarray(ca.mtimes(jac.T, lam_g)).ravel() + lam_w
+    return float(np.max(np.abs(stat), initial=0.0))
 
 
 def _fits(state: NLPState, tr: Transcription, meshes: list[PhaseMesh]) -> bool:
