@@ -228,7 +228,8 @@ class Transcription:
         # ---- decision variables
         w_parts: list[ca.MX] = []
         self.layouts: list[PhaseLayout] = []
-        #: per phase (x scales, t scale, half interval fractions): the defects' bilinear terms F h
+        #: per phase (x scales, t scale, half interval fractions): the defects' bilinear terms F h,
+        #: for the rest's Hessian written out
         self._bilinear: list[tuple[Any, Any, Any]] = []
         n_w = 0
 
@@ -376,6 +377,8 @@ class Transcription:
         H_R = self._rest_hessian(ys, offsets, lf, lg)
         # (Not expanded to SX: the MX derivatives of the rest evaluate as fast per IPOPT iteration and
         # expanding them cost 20 of the 30 ms of brachistochrone 100x3's build, 0.08 s of the bunt's.)
+        # (Its Jacobian by CasADi: written out like the Hessian it measured slower, 1.6 against 0.6 ms on
+        # brachistochrone 10x3, 3.0 against 2.5 ms on 100x3.)
         rest_jac = ca.Function("rest_jac", [w2, p2, Ysym], [ca.jacobian(g2, w2), ca.jacobian(g2, Ysym)])
         rest_hess = ca.Function("rest_hess", [w2, p2, Ysym, lf, lg], [ca.gradient(L2, Ysym), H_R])
         # Node blocks, scattered into w.
@@ -423,6 +426,29 @@ class Transcription:
                 "jac_g": ca.Function("nlp_jac_g", [w, p], [self._nlp["g"], jac]),
                 "hess_lag": ca.Function("nlp_hess_l", [w, p, lf, lg], [ca.triu(H)])}
 
+    def _end_variables(self, ys: list[int], offsets: np.ndarray) -> np.ndarray:
+        """Indices into z = (w, Y) of what the objective and the events depend on: static parameters,
+        each phase's first and last states, its times and its integrands."""
+        zi = [np.asarray(self.s_index, int)]
+        for i, lay in enumerate(self.layouts):
+            zi += [lay.x[:, 0], lay.x[:, lay.N], [lay.t0, lay.tf]]
+            if lay.nq:
+                ny = ys[i] // lay.N
+                zi.append((self.nw + offsets[i] + np.arange(lay.N)[None, :] * ny
+                           + (ny - lay.nq + np.arange(lay.nq))[:, None]).ravel(order="F"))
+        return np.unique(np.concatenate([np.asarray(z, int).ravel() for z in zi]))
+
+    def _in_end_variables(self, expr: Any, zi: np.ndarray, extra: list[Any]) -> tuple[ca.Function, Any]:
+        """``expr`` (of w, p, Y and ``extra``) as an SX function of (zc, p, extra) with zc = z[zi],
+        and the selection matrix Sel (z = Sel zc where it matters)."""
+        w2, p2, Ysym, _, _ = self._rest
+        nz = self.nw + Ysym.numel()
+        Sel = ca.DM.triplet(zi.tolist(), list(range(len(zi))), ca.DM.ones(len(zi)), nz, len(zi))
+        zc = ca.MX.sym("zc", len(zi))
+        z = ca.mtimes(Sel, zc)
+        e = ca.Function("e", [w2, p2, Ysym] + extra, [expr], {"always_inline": True})(z[:self.nw], p2, z[self.nw:], *extra)
+        return ca.Function("e", [zc, p2] + extra, [e]).expand(), Sel
+
     def _rest_hessian(self, ys: list[int], offsets: np.ndarray, lf: Any, lg: Any) -> Any:
         """The Hessian of the rest's Lagrangian in z = (w, Y), without CasADi's Hessian of the whole
         rest (its sparsity and star colouring alone cost 12 of Goddard 200x3's 17 ms).  The rest is
@@ -445,26 +471,12 @@ class Transcription:
             v = ca.mtimes(ca.DM.triplet(zF.tolist(), list(range(len(zF))), ca.DM.ones(len(zF)), nz, len(zF)), c)
             e = ca.DM.triplet([lay.t0, lay.tf], [0, 0], ca.DM([1.0, -1.0]), nz, 1)
             H = H + ca.mtimes(v, e.T) + ca.mtimes(e, v.T)
-        # (b) the objective and the events, in the end variables
-        zi = [np.asarray(self.s_index, int)]
-        for i, lay in enumerate(self.layouts):
-            zi += [lay.x[:, 0], lay.x[:, lay.N], [lay.t0, lay.tf]]
-            if lay.nq:
-                ny = ys[i] // lay.N
-                zi.append((self.nw + offsets[i] + np.arange(lay.N)[None, :] * ny
-                           + (ny - lay.nq + np.arange(lay.nq))[:, None]).ravel(order="F"))
-        zi = np.unique(np.concatenate([np.asarray(z, int).ravel() for z in zi]))
-        Sel = ca.DM.triplet(zi.tolist(), list(range(len(zi))), ca.DM.ones(len(zi)), nz, len(zi))  # z = Sel zc
-        zc = ca.MX.sym("zc", len(zi))
-        z = ca.mtimes(Sel, zc)
+        # (b) the objective and the events, in the end variables (small: in SX)
+        zi = self._end_variables(ys, offsets)
         ev = self.event_index.tolist()
-        end = lf * f2 + (ca.dot(lg[ev], g2[ev]) if ev else 0)
-        end = ca.Function("end", [w2, p2, Ysym, lf, lg], [end], {"always_inline": True})(
-            z[:self.nw], p2, z[self.nw:], lf, lg)
-        # (small: in SX; zc enters it only through the end variables, which Sel zc holds at zi)
-        end = ca.Function("end", [zc, p2, lf, lg], [end]).expand()
+        end, Sel = self._in_end_variables(lf * f2 + (ca.dot(lg[ev], g2[ev]) if ev else 0), zi, [lf, lg])
         a = [ca.SX.sym(f"a{k}", end.sparsity_in(k)) for k in range(4)]
-        Hc = ca.hessian(end(*a)[0], a[0])[0]
+        Hc = ca.hessian(end.call(a)[0], a[0])[0]
         if not Hc.nnz():
             return H
         Hc = ca.Function("Hc", a, [Hc])(ca.vertcat(w2, Ysym)[zi.tolist()], p2, lf, lg)
@@ -585,10 +597,14 @@ def _sparse(rows: np.ndarray, cols: np.ndarray, nz: Any, nrow: int, ncol: int) -
     linear = np.asarray(cols, np.int64) * nrow + np.asarray(rows, np.int64)  # column-major, as CasADi
     unique, where = np.unique(linear, return_inverse=True)
     where = np.asarray(where).ravel()
-    sp = ca.Sparsity.triplet(nrow, ncol, (unique % nrow).tolist(), (unique // nrow).tolist())
+    # compressed column storage directly (Sparsity.triplet sorts again: 1.2 ms for 10 000 entries)
+    colind = np.concatenate([[0], np.cumsum(np.bincount(unique // nrow, minlength=ncol))])
+    sp = ca.Sparsity(nrow, ncol, colind.tolist(), (unique % nrow).tolist())
     if len(unique) == len(rows):
         order = np.empty(len(rows), int)
         order[where] = np.arange(len(rows))
+        if np.array_equal(order, np.arange(len(rows))):
+            return ca.MX(sp, nz)
         return ca.MX(sp, nz[order.tolist()])
     A = ca.DM.triplet(where.tolist(), list(range(len(rows))), ca.DM.ones(len(rows)), len(unique), len(rows))
     return ca.MX(sp, ca.mtimes(A, nz))
