@@ -97,7 +97,8 @@ class PhaseSnapshot:
 def phase_errors(node: ca.Function, mesh: PhaseMesh, snap: PhaseSnapshot, S: np.ndarray,
                  P: np.ndarray, classify: bool = True) -> IntervalErrors:
     """The error estimate of every interval; ``classify``: also whether the failing ones are smooth
-    (only a refinement asks, so the last mesh a solve may use skips it)."""
+    (only a refinement asks, so the last mesh a solve may use skips it).  The intervals of one degree
+    are estimated together (arrays of states x intervals x points)."""
     offsets = mesh.offsets()
     K = mesh.intervals
     ratio = np.zeros(K)
@@ -105,64 +106,56 @@ def phase_errors(node: ca.Function, mesh: PhaseMesh, snap: PhaseSnapshot, S: np.
     pth = np.zeros(K)
     by_path = np.zeros(K, dtype=bool)
     smooth = np.zeros(K, dtype=bool)
+    fr = np.asarray(mesh.fractions, float)
+    pts = np.asarray(mesh.points, int)
+    tol_min = float(np.min(snap.tolerances)) if snap.tolerances.size else 1.0
+    nx, nu = snap.X.shape[0], snap.U.shape[0]
     for n in sorted(set(mesh.points)):
-        ks = [k for k, d in enumerate(mesh.points) if d == n]
-        m = n + 1
-        tau_hat = radau.lgr(m)[0]
+        ks = np.flatnonzero(pts == n)
+        J, m = len(ks), n + 1
+        tau_hat, w_hat = radau.lgr(m)
         Ms, Mu = _estimate_matrices(n)
-        Xh, Uh, T = [], [], []
-        for k in ks:
-            a, b = mesh.fractions[k], mesh.fractions[k + 1]
-            o = offsets[k]
-            Xh.append(snap.X[:, o:o + n + 1] @ Ms.T)  # nx x (m+1)
-            Uh.append(snap.U[:, o:o + n] @ Mu.T if snap.U.shape[0] else np.zeros((0, m)))
-            T.append(snap.t0 + (snap.tf - snap.t0) * (a + (b - a) * (tau_hat + 1) / 2))
-        Xall = np.hstack([x[:, :m] for x in Xh])
-        Uall = np.hstack(Uh) if Uh and Uh[0].shape[0] else np.zeros((0, m * len(ks)))
-        Tall = np.concatenate(T)[None, :]
-        F, G, Q = node.map(m * len(ks))(Xall, Uall, Tall, snap.t0, snap.tf, S, P)
+        idx = offsets[ks][:, None] + np.arange(n + 1)[None, :]  # J x (n+1) state nodes
+        Xh = snap.X[:, idx] @ Ms.T  # nx x J x (m+1): at tau_hat and +1
+        Uh = snap.U[:, idx[:, :n]] @ Mu.T if nu else np.zeros((0, J, m))
+        a, b = fr[ks], fr[ks + 1]
+        T = snap.t0 + (snap.tf - snap.t0) * (a[:, None] + (b - a)[:, None] * (tau_hat[None, :] + 1) / 2)
+        F, G, Q = node.map(m * J)(Xh[:, :, :m].reshape(nx, J * m), Uh.reshape(nu, J * m), T.reshape(1, J * m),
+                                  snap.t0, snap.tf, S, P)
         F, G, Q = np.asarray(F), np.asarray(G), np.asarray(Q)
-        I = integration_matrix(m)
-        w_hat = radau.lgr(m)[1]
-        if Q.shape[0]:  # the integrands on the collocation nodes themselves, for the quadrature check
-            Xc = np.hstack([snap.X[:, offsets[k]:offsets[k] + n] for k in ks])
-            Uc = np.hstack([snap.U[:, offsets[k]:offsets[k] + n] for k in ks]) if snap.U.shape[0] \
-                else np.zeros((0, n * len(ks)))
-            Tc = np.concatenate([snap.t0 + (snap.tf - snap.t0) * (mesh.fractions[k] + (
-                mesh.fractions[k + 1] - mesh.fractions[k]) * (radau.lgr(n)[0] + 1) / 2) for k in ks])[None, :]
-            Qc = np.asarray(node.map(n * len(ks))(Xc, Uc, Tc, snap.t0, snap.tf, S, P)[2])
-            w_n = radau.lgr(n)[1]
-        for j, k in enumerate(ks):
-            a, b = mesh.fractions[k], mesh.fractions[k + 1]
-            h = (snap.tf - snap.t0) * (b - a) / 2
-            Fk = F[:, j * m:(j + 1) * m]
-            Xk = Xh[j]  # at tau_hat and +1
-            integrated = Xk[:, [0]] + h * Fk @ I.T  # at tau_hat[1:], +1
-            err = np.abs(integrated - Xk[:, 1:]) / (1.0 + np.max(np.abs(Xk), axis=1, keepdims=True))
-            e_state = err.max(axis=1) if err.size else np.zeros(0)
-            r = float(np.max(e_state / snap.tolerances)) if e_state.size else 0.0
-            if Q.shape[0]:
-                # Integrals: the n-point quadrature against the (n+1)-point one along the solution.
-                fine = h * Q[:, j * m:(j + 1) * m] @ w_hat
-                coarse = h * Qc[:, j * n:(j + 1) * n] @ w_n
-                e_q = np.abs(fine - coarse) / (1.0 + np.abs(snap.integrals))
-                r = max(r, float(np.max(e_q)) / float(np.min(snap.tolerances)))
-                e_state = np.append(e_state, e_q)
-            # Path constraints and state bounds between the nodes.
-            v = 0.0
-            if G.shape[0] and snap.g_refine.any():
-                Gk = G[snap.g_refine, j * m:(j + 1) * m]
-                lo, hi = snap.g_lo[snap.g_refine, None], snap.g_hi[snap.g_refine, None]
-                over = np.maximum(Gk - hi, 0) + np.maximum(lo - Gk, 0)
-                v = max(v, float(np.max(over / snap.g_scale[snap.g_refine, None])))
-            xb = np.maximum(Xk - snap.x_hi[:, None], 0) + np.maximum(snap.x_lo[:, None] - Xk, 0)
-            xb = xb / (1.0 + np.max(np.abs(Xk), axis=1, keepdims=True))
-            v = max(v, float(np.max(xb)) if xb.size else 0.0)
-            dyn[k] = float(e_state.max()) if e_state.size else 0.0
-            pth[k] = v
-            ratio[k] = max(r, v / float(np.min(snap.tolerances)))
-            by_path[k] = v / float(np.min(snap.tolerances)) > r
-            smooth[k] = classify and ratio[k] > 1.0 and decays(snap.X[:, offsets[k]:offsets[k] + n + 1], n)
+        h = (snap.tf - snap.t0) * (b - a) / 2  # J
+        integrated = Xh[:, :, :1] + h[None, :, None] * (F.reshape(-1, J, m) @ integration_matrix(m).T)
+        scale = 1.0 + np.max(np.abs(Xh), axis=2, keepdims=True)  # nx x J x 1
+        e_state = (np.abs(integrated - Xh[:, :, 1:]) / scale).max(axis=2) if nx else np.zeros((0, J))
+        r = (e_state / snap.tolerances[:, None]).max(axis=0) if nx else np.zeros(J)
+        if Q.shape[0]:
+            # Integrals: the n-point quadrature against the (n+1)-point one along the solution.
+            cidx = (offsets[ks][:, None] + np.arange(n)[None, :]).ravel()
+            Tc = snap.t0 + (snap.tf - snap.t0) * (a[:, None] + (b - a)[:, None] * (radau.lgr(n)[0][None, :] + 1) / 2)
+            Qc = np.asarray(node.map(n * J)(snap.X[:, cidx], snap.U[:, cidx] if nu else np.zeros((0, n * J)),
+                                            Tc.reshape(1, n * J), snap.t0, snap.tf, S, P)[2])
+            fine = h[None, :] * (Q.reshape(-1, J, m) @ w_hat)
+            coarse = h[None, :] * (Qc.reshape(-1, J, n) @ radau.lgr(n)[1])
+            e_q = np.abs(fine - coarse) / (1.0 + np.abs(snap.integrals))[:, None]  # nq x J
+            r = np.maximum(r, e_q.max(axis=0) / tol_min)
+            e_state = np.vstack([e_state, e_q])
+        # Path constraints and state bounds between the nodes.
+        v = np.zeros(J)
+        if G.shape[0] and snap.g_refine.any():
+            Gk = G[snap.g_refine].reshape(-1, J, m)
+            lo, hi = snap.g_lo[snap.g_refine, None, None], snap.g_hi[snap.g_refine, None, None]
+            over = np.maximum(Gk - hi, 0) + np.maximum(lo - Gk, 0)
+            v = np.maximum(v, (over / snap.g_scale[snap.g_refine, None, None]).max(axis=(0, 2)))
+        if nx:
+            xb = np.maximum(Xh - snap.x_hi[:, None, None], 0) + np.maximum(snap.x_lo[:, None, None] - Xh, 0)
+            v = np.maximum(v, (xb / scale).max(axis=(0, 2)))
+        dyn[ks] = e_state.max(axis=0) if e_state.shape[0] else 0.0
+        pth[ks] = v
+        ratio[ks] = np.maximum(r, v / tol_min)
+        by_path[ks] = v / tol_min > r
+        if classify:
+            for k in ks[ratio[ks] > 1.0]:
+                smooth[k] = decays(snap.X[:, offsets[k]:offsets[k] + n + 1], n)
     return IntervalErrors(ratio, dyn, pth, by_path, smooth)
 
 
