@@ -584,10 +584,18 @@ def integrand(pm: Any) -> ca.Function:
     return pm.integrand
 
 
+#: expression graphs smaller than this are not searched for common subexpressions (brachistochrone's
+#: blocks, 25 instructions: 0.1 ms of search for nothing)
+CSE_NODES = 200
+
+
 def _nonzeros(M: ca.SX) -> ca.SX:
     """M's nonzeros as a column, common subexpressions shared (the bunt's Hessian block: 1640 -> 1490
     instructions, its evaluation about 25 % faster)."""
-    return ca.cse(ca.vertcat(*M.nonzeros())) if M.nnz() else ca.SX(0, 1)
+    if not M.nnz():
+        return ca.SX(0, 1)
+    nz = ca.vertcat(*M.nonzeros())
+    return ca.cse(nz) if ca.n_nodes(nz) >= CSE_NODES else nz
 
 
 def _sparse(rows: np.ndarray, cols: np.ndarray, nz: Any, nrow: int, ncol: int) -> ca.MX:
