@@ -102,7 +102,9 @@ class Solution(_Doc):
     timing: dict[str, float] = {}
     problem: ProblemInfo | None = None
     diagnostics: list[dict[str, Any]] = []
-    nlp: NLPState | None = Field(None, description="The NLP point of the final mesh, for warm starts.")
+    nlp: NLPState | None = Field(None, description="The NLP point of the final mesh, for warm starts "
+                                 "(the service keeps it apart: its documents leave it out, a warm start "
+                                 "from a job gets it).")
 
     @property
     def solved(self) -> bool:

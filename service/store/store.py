@@ -34,6 +34,7 @@ from .tables import documents, events, jobs, log_chunks
 QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED = "queued", "running", "succeeded", "failed", "cancelled"
 STATUSES = (QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED)
 TERMINAL = (SUCCEEDED, FAILED, CANCELLED)
+NLP = "nlp"  # the document kind of a solution's NLP point (its other kinds: 'final', 'live')
 DURATION_BUCKETS = (0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 300.0, 1800.0)
 
 # Columns a job listing needs (not the spec, which may be large).
@@ -231,14 +232,22 @@ class Store:
                            errors=[{"path": "warm_start", "message": f"job '{job_id}' has no solution ({why})"}])
 
     def warm_start_document(self, job: Mapping[str, Any]) -> str | None:
-        """The final solution document of the job that warm-starts ``job`` (same tenant), if any."""
+        """The final solution document of the job that warm-starts ``job`` (same tenant), if any,
+        with its NLP point (see :meth:`_put_solution`)."""
         if not job.get("warm_start"):
             return None
         with self.read() as conn:
-            row = conn.execute(select(documents.c.body).select_from(documents.join(jobs))
-                               .where(jobs.c.id == job["warm_start"], jobs.c.tenant == job["tenant"],
-                                      documents.c.kind == "final")).first()
-        return row.body if row else None
+            rows = {r.kind: r.body for r in conn.execute(
+                select(documents.c.kind, documents.c.body).select_from(documents.join(jobs))
+                .where(jobs.c.id == job["warm_start"], jobs.c.tenant == job["tenant"],
+                       documents.c.kind.in_(("final", NLP))))}
+        if "final" not in rows:
+            return None
+        if NLP not in rows:
+            return rows["final"]
+        doc = json.loads(rows["final"])
+        doc["nlp"] = json.loads(rows[NLP])
+        return json.dumps(doc, separators=(",", ":"))
 
     @staticmethod
     def _by_key(conn: Connection, tenant: str, key: str) -> dict[str, Any] | None:
@@ -411,6 +420,20 @@ class Store:
             return True
 
     @staticmethod
+    def _put_solution(conn: Connection, seq: int, document: str, now: float) -> None:
+        """A job's final solution document, kept as two: the document clients read (``final``) and
+        the solver's NLP point on the final mesh (``nlp``), which only a warm start reads and which
+        is half of a bunt document's 210 KB."""
+        doc = json.loads(document)
+        nlp = doc.pop("nlp", None)
+        if nlp is None:
+            Store._put_document(conn, seq, "final", document, now)
+            conn.execute(delete(documents).where(documents.c.job_seq == seq, documents.c.kind == NLP))
+            return
+        Store._put_document(conn, seq, "final", json.dumps(doc, separators=(",", ":")), now)
+        Store._put_document(conn, seq, NLP, json.dumps(nlp, separators=(",", ":")), now)
+
+    @staticmethod
     def _put_document(conn: Connection, seq: int, kind: str, body: str, now: float) -> None:
         tag = etag_of(body)
         res = conn.execute(update(documents).where(documents.c.job_seq == seq, documents.c.kind == kind)
@@ -441,7 +464,7 @@ class Store:
             if res.rowcount != 1:
                 return False
             if document is not None:
-                self._put_document(conn, seq, "final", document, now)
+                self._put_solution(conn, seq, document, now)
             conn.execute(delete(documents).where(documents.c.job_seq == seq, documents.c.kind == "live"))
             data: dict[str, Any] = {"status": status}
             if result is not None:

@@ -195,7 +195,7 @@ def member_result(store: Store, unit_seq: int, owner: str, member_seq: int, stat
         conn.execute(update(jobs).where(jobs.c.seq == member_seq).values(
             status=status, finished_at=now, updated_at=now, result=dumps(result) if result is not None else None,
             error=dumps(error) if error is not None else None))
-        store._put_document(conn, member_seq, "final", document, now)
+        store._put_solution(conn, member_seq, document, now)
         conn.execute(delete(documents).where(documents.c.job_seq == member_seq, documents.c.kind == "live"))
         data: dict[str, Any] = {"status": status}
         if result is not None:

@@ -65,7 +65,7 @@ events = Table(
 documents = Table(
     "documents", metadata,
     Column("job_seq", Integer, ForeignKey("jobs.seq", ondelete="CASCADE"), primary_key=True),
-    Column("kind", String(8), primary_key=True),  # 'final' or 'live' (latest mesh)
+    Column("kind", String(8), primary_key=True),  # 'final', 'nlp' (its NLP point) or 'live' (latest mesh)
     Column("body", Text, nullable=False),
     Column("etag", String(64), nullable=False),
     Column("updated_at", Float, nullable=False),

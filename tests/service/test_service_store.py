@@ -140,6 +140,21 @@ def test_a_warm_start_names_a_solved_job_of_the_same_tenant(store: Store):
     assert "ended failed" in bad.value.errors[0]["message"]
 
 
+def test_a_solution_s_nlp_point_is_kept_apart_for_warm_starts(store: Store):
+    """Clients read the document without the NLP point; a warm start gets it back."""
+    import json
+
+    first = _job(store, tenant="t1")
+    claimed = store.claim("h/1/0", 30)
+    nlp = {"structure": "k", "degrees": [[3, 3]], "scales": {}, "w": [1.5, -2.0], "lam_w": [0.0, 0.1], "lam_g": [3.0]}
+    doc = {"status": "optimal", "objective": 1.25, "nlp": nlp}
+    assert store.finish(claimed["seq"], "h/1/0", "succeeded", document=json.dumps(doc))
+    body, _ = store.get_document(claimed["seq"], "final")
+    assert json.loads(body) == {"status": "optimal", "objective": 1.25}
+    second = _job(store, tenant="t1", warm_start=first["id"])
+    assert json.loads(store.warm_start_document(second)) == doc
+
+
 def test_sqlite_runs_in_wal_mode(tmp_path: Path):
     s = Store(f"sqlite:///{tmp_path / 'w.sqlite'}")
     s.migrate()
