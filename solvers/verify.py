@@ -25,6 +25,9 @@ from .bounds import Bounds, magnitude
 from .model import Model
 
 
+_EMPTY = ca.DM()
+
+
 def interval_integrator(pm: Any, n: int, rtol: float) -> ca.Function:
     """CVODES over one mesh interval in normalised time sigma in [0, 1], the control being the
     interval's degree n-1 polynomial through its n LGR values (parameters), so the whole
@@ -72,27 +75,37 @@ def verify(spec: Spec, model: Model, sol: Solution, P: list[float], env: dict[st
         ps = sol.phases[i]
         b = bounds.phases[i]
         entry: dict[str, Any] = {"phase": pm.name}
-        # Re-simulation.
-        x = np.array([ps.states[s][0] for s in pm.states])
+        # Re-simulation.  (The state stays a DM from interval to interval and each interval's
+        # parameters are one DM: NumPy in and out of every integrator call cost 40-70 us of the
+        # 100-200 us a call takes.)
+        x = ca.DM([ps.states[s][0] for s in pm.states])
         ok = True
-        off = 0
-        for k, n in enumerate(ps.mesh.points):
+        pts = list(ps.mesh.points)
+        off = np.concatenate([[0], np.cumsum(pts)]).astype(int)
+        Un = np.array([ps.controls[c] for c in pm.controls], float).reshape(len(pm.controls), -1)
+        rest = np.concatenate([[ps.t0, ps.tf], S, Pv])
+        args = None
+        for k, n in enumerate(pts):
             a, bnd = ps.mesh.breaks[k], ps.mesh.breaks[k + 1]
-            U = np.array([ps.controls[c][off:off + n] for c in pm.controls]).reshape(len(pm.controls), n)
-            off += n
             if bnd <= a:
                 continue
-            p = np.concatenate([U.ravel(order="F"), [a, bnd, ps.t0, ps.tf], S, Pv])
+            p = ca.DM(np.concatenate([Un[:, off[k]:off[k] + n].ravel(order="F"), [a, bnd], rest]))
+            fn = interval_integrator(pm, n, opts.verification.rtol)
+            if args is None:
+                args = [_EMPTY] * fn.n_in()
+                ix, ip, out = fn.index_in("x0"), fn.index_in("p"), fn.index_out("xf")
+            args[ix], args[ip] = x, p
             try:
-                x = np.asarray(interval_integrator(pm, n, opts.verification.rtol)(x0=x, p=p)["xf"]).ravel()
+                x = fn.call(args)[out]
             except RuntimeError as err:
                 entry["resimulation"] = f"integrator failed on [{a:.6g}, {bnd:.6g}]: {str(err).splitlines()[0]}"
                 ok = False
                 break
-            if not np.all(np.isfinite(x)):
+            if not x.is_regular():
                 entry["resimulation"] = f"the state left the finite numbers on [{a:.6g}, {bnd:.6g}]"
                 ok = False
                 break
+        x = np.asarray(x.nonzeros(), float)
         xf = np.array([ps.states[s][-1] for s in pm.states])
         if ok:
             diff = x - xf
