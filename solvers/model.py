@@ -52,6 +52,8 @@ class PhaseModel:
     #: the node function's integrands alone, (x, u, t, t0, tf, s, p) -> q, made on first use
     #: (the objective needs no dynamics: solvers.transcription)
     integrand: Any = None
+    #: the node function's path constraints alone, made on first use (solvers.verify)
+    path_function: Any = None
 
     @property
     def nx(self) -> int:

@@ -150,6 +150,14 @@ def _samples(pm, ps: PhaseSolution, samples: int) -> tuple[np.ndarray, np.ndarra
     return t, X.reshape(Xn.shape[0], K * samples), U.reshape(Un.shape[0], K * samples)
 
 
+def _path_function(pm: Any) -> ca.Function:
+    """The phase's node function with its path constraints alone (cached on the model)."""
+    if pm.path_function is None:
+        syms = [ca.SX.sym(f"a{k}", pm.node.sparsity_in(k)) for k in range(pm.node.n_in())]
+        pm.path_function = ca.Function(f"path_{pm.name}", syms, [pm.node(*syms)[1]])
+    return pm.path_function
+
+
 @lru_cache(maxsize=64)
 def _sample_matrices(n: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
     """The state (samples x (n+1)) and control (samples x n) interpolation matrices at ``samples``
@@ -162,8 +170,11 @@ def _between_nodes(pm, ps: PhaseSolution, b, S, P, samples: int, spec: Spec, ind
     if not ps.mesh.points or samples <= 0:
         return 0.0, None
     t, X, U = _samples(pm, ps, samples)
-    _, G, _ = pm.node.map(t.size)(X, U, t[None, :], ps.t0, ps.tf, S, P)
-    G = np.asarray(G)
+    ng = pm.node.size1_out(1)
+    # the path constraints alone (no dynamics; none at all without path constraints: converting the
+    # samples to and from CasADi costs about 40 ns a number)
+    G = np.asarray(_path_function(pm).map(t.size)(X, U, t[None, :], ps.t0, ps.tf, S, P)) if ng \
+        else np.zeros((0, t.size))
     worst, where = 0.0, None
     ph = spec.resolved_phase(index)
     scales = [pc.scale or magnitude(lo, hi) for pc, lo, hi in zip(ph.path.values(), b.g_lo, b.g_hi)]
