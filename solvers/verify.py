@@ -82,7 +82,7 @@ def verify(spec: Spec, model: Model, sol: Solution, P: list[float], env: dict[st
         ok = True
         pts = list(ps.mesh.points)
         off = np.concatenate([[0], np.cumsum(pts)]).astype(int)
-        Un = np.array([ps.controls[c] for c in pm.controls], float).reshape(len(pm.controls), -1)
+        Un = np.array([ps.controls[c] for c in pm.controls], float).reshape(len(pm.controls), len(ps.time))
         rest = np.concatenate([[ps.t0, ps.tf], S, Pv])
         args = None
         for k, n in enumerate(pts):
