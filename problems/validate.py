@@ -267,9 +267,9 @@ def _child(t: Any, part: Any) -> Any:
     if origin is dict:
         return get_args(t)[1]
     if isinstance(t, type) and issubclass(t, BaseModel):
-        for name, field in t.model_fields.items():
-            if part in (name, field.alias):
-                return field.annotation
+        for name, info in t.model_fields.items():
+            if part in (name, info.alias):
+                return info.annotation
     return None
 
 
