@@ -29,7 +29,8 @@ import json, sys, time
 import numpy as np
 from problems import library
 from solvers import cache, solve
-from solvers.collocation import _meshes_of, _scales_of
+from solvers.collocation import meshes_of
+from solvers.scaling import scales_of
 from solvers.model import parameter_vector
 
 spec = library.get("bunt")
@@ -40,7 +41,7 @@ cold = time.perf_counter() - t
 tr = cache.transcription(cache.model(spec, "convexified"), first.nlp.degrees)
 P, _ = parameter_vector(spec, None)
 values = {"x": np.asarray(first.nlp.w), "lam_f": 1.0, "lam_g": np.asarray(first.nlp.lam_g),
-          "p": tr.parameters(P, _meshes_of(first, [None] * len(spec.phases)), _scales_of(first.nlp))}
+          "p": tr.parameters(P, meshes_of(first, [None] * len(spec.phases)), scales_of(first.nlp))}
 ms = {}
 for name in ("nlp_hess_l", "nlp_jac_g"):
     f = tr.solver.get_function(name)

@@ -16,15 +16,17 @@ import casadi as ca
 import numpy as np
 
 from problems.options import Options
-from problems.solution import (MeshIteration, NLPState, PhaseMesh as DocMesh, PhaseSolution, ProblemInfo,
-                               Solution, Verification)
+from problems.solution import MeshIteration, NLPState, ProblemInfo, Solution
 from problems import radau
 from problems.spec import Spec
 
 from . import cache, diagnostics, guess as guesses, verify
-from .bounds import Bounds, magnitude, numeric_bounds
+from .bounds import Bounds, numeric_bounds
+from .document import document
 from .mesh import PhaseSnapshot, RefineState, initial_mesh, phase_errors, refine
 from .model import Model, Relaxation, parameter_vector
+from .packing import pack, statics
+from .scaling import default_scales, scales_of, scales_record
 from .transcription import NLPResult, PhaseMesh, Scales, Transcription
 
 Progress = Callable[[dict[str, Any]], None]
@@ -96,12 +98,12 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
     restart = warm_start.nlp if warm_start is not None and warm_start.nlp is not None \
         and warm_start.nlp.structure == structure else None
     if warm_start is not None:
-        meshes = _meshes_of(warm_start, meshes)
+        meshes = meshes_of(warm_start, meshes)
         guess = guesses.from_solution(warm_start, spec, model, bounds, meshes)
     else:
         guess = guesses.from_spec(spec, model, bounds, meshes)
     # A restart keeps the scaling its NLP point is expressed in.
-    scales = _scales_of(restart) if restart is not None else _scales(spec, model, bounds, guess, P)
+    scales = scales_of(restart) if restart is not None else default_scales(spec, model, bounds, guess, P)
     kept: tuple[Transcription, NLPResult, list[PhaseMesh]] | None = None
     deadline = deadline or (time.perf_counter() + opts.limits.wall_time)
     memos = [RefineState() for _ in spec.phases]
@@ -119,7 +121,7 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             limited = True
             break
         tr = cache.transcription(model, [m.points for m in meshes])
-        w0, lbw, ubw, lbg, ubg = _pack(tr, model, bounds, guess, scales)
+        w0, lbw, ubw, lbg, ubg = pack(tr, model, bounds, guess, scales)
         p = tr.parameters(P, meshes, scales)
         sign = -1.0 if spec.objective.sense == "maximize" else 1.0
         duals, start = None, "warm" if it > 0 or warm_start is not None else "cold"
@@ -149,11 +151,11 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
         if not np.all(np.isfinite(res.w)):
             res.status = "failed"
         t_mesh = time.perf_counter()
-        sol = _document(spec, model, tr, res, meshes, scales, P, env, bounds)
+        sol = document(spec, model, tr, res, meshes, scales, P, env, bounds)
         max_err: float | None = None
         if opts.mesh.estimate:
             snaps = _snapshots(spec, model, tr, res, scales, bounds, opts, sol)
-            errs = [phase_errors(pm.node, meshes[i], snaps[i], _statics(tr, res, scales), np.asarray(P),
+            errs = [phase_errors(pm.node, meshes[i], snaps[i], statics(tr, res, scales), np.asarray(P),
                                  classify=it < opts.mesh.max_iterations) for i, pm in enumerate(model.phases)]
             max_err = max(float(e.dynamics.max()) for e in errs)
             max_ratio = max(float(e.ratio.max()) for e in errs)
@@ -228,7 +230,8 @@ def env_params(spec: Spec, env: dict[str, float]) -> dict[str, float]:
     return {n: env[n] for n in spec.parameters}
 
 
-def _meshes_of(sol: Solution, default: list[PhaseMesh]) -> list[PhaseMesh]:
+def meshes_of(sol: Solution, default: list[PhaseMesh]) -> list[PhaseMesh]:
+    """A solution's final mesh per phase (``default`` where it has none)."""
     out = []
     for i, m in enumerate(default):
         try:
@@ -303,184 +306,8 @@ def _fits(state: NLPState, tr: Transcription, meshes: list[PhaseMesh]) -> bool:
 
 def _nlp_state(structure: str, tr: Transcription, res: NLPResult, meshes: list[PhaseMesh],
                sc: Scales) -> NLPState:
-    return NLPState(structure=structure, degrees=[list(m.points) for m in meshes],
-                    scales={"x": [v.tolist() for v in sc.x], "u": [v.tolist() for v in sc.u],
-                            "t": [float(v) for v in sc.t], "g": [v.tolist() for v in sc.g],
-                            "s": sc.s.tolist(), "e": sc.e.tolist(), "J": float(sc.J)},
+    return NLPState(structure=structure, degrees=[list(m.points) for m in meshes], scales=scales_record(sc),
                     w=res.w.tolist(), lam_w=res.lam_w.tolist(), lam_g=res.lam_g.tolist())
-
-
-def _scales_of(state: NLPState) -> Scales:
-    d = state.scales
-    return Scales([np.asarray(v, float) for v in d["x"]], [np.asarray(v, float) for v in d["u"]],
-                  [float(v) for v in d["t"]], [np.asarray(v, float) for v in d["g"]],
-                  np.asarray(d["s"], float), np.asarray(d["e"], float), float(d["J"]))
-
-
-# ---------------------------------------------------------------------- scaling
-def _scales(spec: Spec, model: Model, bounds: Bounds, guess: list[guesses.PhaseGuess], P: list[float]) -> Scales:
-    xs, us, ts, gs = [], [], [], []
-    auto = spec.options.scaling == "auto"
-    for i, pm in enumerate(model.phases):
-        ph = spec.resolved_phase(i)
-        b = bounds.phases[i]
-        g = guess[i]
-        x = []
-        for j, name in enumerate(pm.states):
-            st = ph.states[name]
-            x.append(st.scale if st.scale else (_auto(b.x_lo[j], b.x_hi[j], g.X[j]) if auto else 1.0))
-        u = []
-        for k, name in enumerate(pm.controls):
-            c = ph.controls.get(name)
-            if c is not None and c.scale:
-                u.append(c.scale)
-            else:
-                u.append(_auto(b.u_lo[k], b.u_hi[k], g.U[k]) if auto else 1.0)
-        xs.append(np.array(x))
-        us.append(np.array(u))
-        ts.append(max(abs(g.t0), abs(g.tf), abs(g.tf - g.t0), 1e-6) if auto else 1.0)
-        gsc = [pc.scale if pc.scale else (magnitude(lo, hi) if auto else 1.0)
-               for pc, lo, hi in zip(ph.path.values(), b.g_lo, b.g_hi)]
-        gsc += [1.0] * len(pm.extra_path_bounds)
-        gs.append(np.array(gsc))
-    sp = list(spec.static_parameters.values())
-    ss = np.array([s.scale if s.scale else (magnitude(lo, hi, gv) if auto else 1.0)
-                   for s, lo, hi, gv in zip(sp, bounds.s_lo, bounds.s_hi, bounds.s_guess)])
-    es = np.array([ev.scale if ev.scale else (magnitude(lo, hi) if auto else 1.0)
-                   for ev, lo, hi in zip(spec.events.values(), bounds.e_lo, bounds.e_hi)])
-    J = spec.objective.scale or 1.0
-    if not spec.objective.scale and auto:
-        J = float(np.clip(abs(_objective_at(model, guess, np.asarray(P), bounds)), 1.0, 1e8))
-    return Scales(xs, us, ts, gs, ss, es, J)
-
-
-def _auto(lo: float, hi: float, values: np.ndarray) -> float:
-    gm = float(np.max(np.abs(values))) if values.size else 0.0
-    bm = max([abs(v) for v in (lo, hi) if np.isfinite(v)] or [0.0])
-    if gm == 0.0:
-        return bm or 1.0
-    if bm == 0.0:
-        return gm
-    return min(bm, max(gm, 0.1 * bm))
-
-
-def _objective_at(model: Model, guess: list[guesses.PhaseGuess], P: np.ndarray, bounds: Bounds) -> float:
-    """The objective at the guess (integrals by the guess's quadrature), for its scale."""
-    args = []
-    for pm, g in zip(model.phases, guess):
-        N = g.U.shape[1]
-        s = np.linspace(0, 1, N + 1)[:-1]
-        T = g.t0 + s * (g.tf - g.t0)
-        S = np.array([v if v is not None else 0.0 for v in bounds.s_guess])
-        _, _, Q = pm.node.map(N)(g.X[:, :N], g.U, T[None, :], g.t0, g.tf, S, P)
-        q = np.asarray(Q).sum(axis=1) * (g.tf - g.t0) / N if N else np.zeros(0)
-        args += [g.X[:, 0], g.X[:, -1], g.t0, g.tf, q]
-    S = np.array([v if v is not None else 0.0 for v in bounds.s_guess])
-    try:
-        J = float(model.endpoint(*args, S, P)[0])
-    except RuntimeError:
-        return 1.0
-    return J if np.isfinite(J) else 1.0
-
-
-# -------------------------------------------------------------------- packing
-def _pack(tr: Transcription, model: Model, bounds: Bounds, guess: list[guesses.PhaseGuess],
-          sc: Scales) -> tuple[np.ndarray, ...]:
-    w0 = np.zeros(tr.nw)
-    lbw = np.full(tr.nw, -np.inf)
-    ubw = np.full(tr.nw, np.inf)
-    lbg = np.zeros(tr.ng)
-    ubg = np.zeros(tr.ng)
-    for i, lay in enumerate(tr.layouts):
-        b, g = bounds.phases[i], guess[i]
-        xs, us, ts = sc.x[i][:, None], sc.u[i][:, None], sc.t[i]
-        w0[lay.x] = g.X / xs
-        lo = np.repeat(b.x_lo[:, None], lay.N + 1, axis=1)
-        hi = np.repeat(b.x_hi[:, None], lay.N + 1, axis=1)
-        lo[:, 0], hi[:, 0] = b.x0_lo, b.x0_hi
-        lo[:, -1], hi[:, -1] = b.xf_lo, b.xf_hi
-        lbw[lay.x], ubw[lay.x] = lo / xs, hi / xs
-        if lay.nu:
-            w0[lay.u] = g.U / us
-            lbw[lay.u] = np.repeat(b.u_lo[:, None], lay.N, axis=1) / us
-            ubw[lay.u] = np.repeat(b.u_hi[:, None], lay.N, axis=1) / us
-        w0[lay.t0], w0[lay.tf] = g.t0 / ts, g.tf / ts
-        lbw[lay.t0], ubw[lay.t0] = b.t0[0] / ts, b.t0[1] / ts
-        lbw[lay.tf], ubw[lay.tf] = b.tf[0] / ts, b.tf[1] / ts
-        if lay.ng:
-            gs = sc.g[i][:, None]
-            lbg[lay.path] = np.repeat(b.g_lo[:, None], lay.N, axis=1) / gs
-            ubg[lay.path] = np.repeat(b.g_hi[:, None], lay.N, axis=1) / gs
-        lbg[lay.duration], ubg[lay.duration] = 0.0, np.inf
-    if tr.s_index.size:
-        w0[tr.s_index] = np.array([v if v is not None else 0.5 * (lo + hi) if np.isfinite(lo + hi) else 0.0
-                                   for v, lo, hi in zip(bounds.s_guess, bounds.s_lo, bounds.s_hi)]) / sc.s
-        lbw[tr.s_index], ubw[tr.s_index] = bounds.s_lo / sc.s, bounds.s_hi / sc.s
-    if tr.event_index.size:
-        lbg[tr.event_index], ubg[tr.event_index] = bounds.e_lo / sc.e, bounds.e_hi / sc.e
-    w0 = np.clip(w0, lbw, ubw)
-    return w0, lbw, ubw, lbg, ubg
-
-
-def _statics(tr: Transcription, res: NLPResult, sc: Scales) -> np.ndarray:
-    return res.w[tr.s_index] * sc.s if tr.s_index.size else np.zeros(0)
-
-
-# ------------------------------------------------------------------- document
-def _document(spec: Spec, model: Model, tr: Transcription, res: NLPResult, meshes: list[PhaseMesh],
-              sc: Scales, P: list[float], env: dict[str, float], bounds: Bounds) -> Solution:
-    sign = -1.0 if spec.objective.sense == "maximize" else 1.0
-    quads = np.asarray(tr.quad_fun(res.w, tr.parameters(P, meshes, sc))).ravel() if tr.quad_fun else []
-    q_off = 0
-    phases = []
-    for i, (pm, lay) in enumerate(zip(model.phases, tr.layouts)):
-        mesh = meshes[i]
-        X = res.w[lay.x] * sc.x[i][:, None]
-        U = res.w[lay.u] * sc.u[i][:, None] if lay.nu else np.zeros((0, lay.N))
-        t0, tf = res.w[lay.t0] * sc.t[i], res.w[lay.tf] * sc.t[i]
-        s_nodes = mesh.node_fractions()
-        times = t0 + s_nodes * (tf - t0)
-        weights = np.concatenate([radau.lgr(n)[1] for n in mesh.points])
-        h = np.concatenate([np.full(n, (tf - t0) * (mesh.fractions[k + 1] - mesh.fractions[k]) / 2)
-                            for k, n in enumerate(mesh.points)])
-        mu = res.lam_g[lay.defect]  # nx x N
-        lam = -sc.J * mu / (sc.x[i][:, None] * weights[None, :])
-        costates = {s: _extend(lam[j], mesh).tolist() for j, s in enumerate(pm.states)}
-        controls = {c: _extend(U[k], mesh).tolist() for k, c in enumerate(pm.controls)}
-        for cname, (idx, values) in pm.convexified.items():
-            controls[cname] = _extend(np.asarray(values) @ U[idx, :], mesh).tolist()
-        path_mult = {}
-        if lay.ng:
-            nu_ = sc.J * res.lam_g[lay.path] / (sc.g[i][:, None] * weights[None, :] * np.maximum(h, 1e-300))
-            path_mult = {n: _extend(nu_[k], mesh).tolist() for k, n in enumerate(pm.path_names)}
-        # Multipliers of the state bounds at the collocation nodes (same scaling as the path's).
-        lam_x = res.lam_w[lay.x][:, :lay.N].copy()
-        fixed0 = bounds.phases[i].x0_lo == bounds.phases[i].x0_hi
-        lam_x[fixed0, 0] = 0.0  # there the multiplier is the initial condition's, not a bound's
-        bound_mult = sc.J * lam_x / (sc.x[i][:, None] * weights[None, :] * np.maximum(h, 1e-300))
-        for j, s in enumerate(pm.states):
-            if np.any(np.abs(lam_x[j]) > 1e-12):
-                path_mult[f"bounds.{s}"] = _extend(bound_mult[j], mesh).tolist()
-        nq = lay.nq
-        integ = {n: float(quads[q_off + k]) for k, n in enumerate(pm.integral_names)}
-        q_off += nq
-        phases.append(PhaseSolution(
-            name=pm.name, t0=float(t0), tf=float(tf), time=times.tolist(),
-            states={s: X[j].tolist() for j, s in enumerate(pm.states)}, controls=controls,
-            costates=costates, path_multipliers=path_mult, integrals=integ,
-            mesh=DocMesh(breaks=(t0 + mesh.fractions * (tf - t0)).tolist(), points=list(mesh.points))))
-    statics = {n: float(v) for n, v in zip(model.static_names, _statics(tr, res, sc))}
-    return Solution(status=res.status, message=res.return_status if res.status not in ("optimal",) else "",
-                    objective=float(sign * res.f * sc.J) if np.isfinite(res.f) else None,
-                    phases=phases, parameters=statics, verification=Verification())
-
-
-def _extend(values: np.ndarray, mesh: PhaseMesh) -> np.ndarray:
-    """N node values -> N+1, the last extrapolated to the phase end by the last interval's polynomial."""
-    n = mesh.points[-1]
-    last = values[-n:]
-    end = radau.interpolation_matrix(radau.lgr(n)[0], np.array([1.0])) @ last
-    return np.append(values, end)
 
 
 def _snapshots(spec: Spec, model: Model, tr: Transcription, res: NLPResult, sc: Scales, bounds: Bounds,

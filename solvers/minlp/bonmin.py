@@ -40,7 +40,10 @@ from problems.validate import validate
 
 from .. import cache, guess as guesses, verify
 from ..bounds import Bounds, numeric_bounds
-from ..collocation import _document, _pack, _scales, ipopt_options
+from ..collocation import ipopt_options
+from ..document import document
+from ..packing import pack
+from ..scaling import default_scales
 from ..mesh import initial_mesh
 from ..stdio import stdout_to_stderr
 from ..model import Model, parameter_vector
@@ -112,7 +115,7 @@ def _fixed_grid(spec: Spec, parameters: dict[str, float], opts: Options, referen
                                        else opts.mesh.initial_intervals, points))
     guess = (guesses.from_solution(reference, spec, model, bounds, meshes) if reference is not None
              else guesses.from_spec(spec, model, bounds, meshes))
-    scales = _scales(spec, model, bounds, guess, P)
+    scales = default_scales(spec, model, bounds, guess, P)
     # Binary weights must stay binary in the NLP's variables: no scaling of the weights.
     us = [u.copy() for u in scales.u]
     for i, pm in enumerate(model.phases):
@@ -124,7 +127,7 @@ def _fixed_grid(spec: Spec, parameters: dict[str, float], opts: Options, referen
     out = _run(tr, w0, lbw, ubw, lbg, ubg, p, discrete, (rows, cols, vals), opts, deadline)
     if not out.found:
         return _nothing(label, out)
-    sol = _document(spec, model, tr, _result(tr, out), meshes, scales, P, env, bounds)
+    sol = document(spec, model, tr, _result(tr, out), meshes, scales, P, env, bounds)
     _no_multipliers(sol, f"{label}: {out.status}")
     arcs = grid_arcs(spec, sol, model)
     single = len(spec.phases) == 1
@@ -204,13 +207,13 @@ def _free_arcs(spec: Spec, parameters: dict[str, float], opts: Options, referenc
                            ph.mesh.points if ph.mesh and ph.mesh.points else opts.mesh.initial_points)
               for ph in sto.phases]
     guess = guesses.from_spec(sto, model, bounds, meshes)
-    scales = _scales(sto, model, bounds, guess, P)  # the binaries' scale is 1 (set in the spec)
+    scales = default_scales(sto, model, bounds, guess, P)  # the binaries' scale is 1 (set in the spec)
     tr, w0, lbw, ubw, lbg, ubg, p = _nlp(model, meshes, bounds, guess, scales, P, opts)
     discrete = [int(tr.s_index[model.static_names.index(b)]) for b in binaries]
     out = _run(tr, w0, lbw, ubw, lbg, ubg, p, discrete, ([], [], []), opts, deadline)
     if not out.found:
         return _nothing(label, out)
-    arc_sol = _document(sto, model, tr, _result(tr, out), meshes, scales, P, env, bounds)
+    arc_sol = document(sto, model, tr, _result(tr, out), meshes, scales, P, env, bounds)
     arcs = {i: [Arc(_chosen(arc_sol, spec.phases[i].name, j, admissible[i]),
                     arc_sol.phase(arc_name(spec.phases[i].name, j)).t0,
                     arc_sol.phase(arc_name(spec.phases[i].name, j)).tf) for j in range(len(seq))]
@@ -291,7 +294,7 @@ def _nlp(model: Model, meshes: list[PhaseMesh], bounds: Bounds, guess: list[gues
     """The transcription of ``model`` on ``meshes``, packed: its NLP's start, bounds and parameters."""
     tr = cache.transcription(model, [mm.points for mm in meshes])
     tr.prepare(ipopt_options(opts, "cold"))  # its IPOPT instance's oracle is the NLP handed to Bonmin
-    w0, lbw, ubw, lbg, ubg = _pack(tr, model, bounds, guess, scales)
+    w0, lbw, ubw, lbg, ubg = pack(tr, model, bounds, guess, scales)
     return tr, w0, lbw, ubw, lbg, ubg, tr.parameters(P, meshes, scales)
 
 
