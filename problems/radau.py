@@ -75,7 +75,7 @@ def interpolation_matrix(nodes: np.ndarray, at: np.ndarray) -> np.ndarray:
     at = np.atleast_1d(np.asarray(at, float))
     w = barycentric_weights(nodes)
     diff = at[:, None] - nodes[None, :]
-    exact = np.isclose(diff, 0.0, atol=1e-15, rtol=0)
+    exact = np.abs(diff) <= 1e-15
     diff[exact] = 1.0
     terms = w[None, :] / diff
     M = terms / terms.sum(axis=1, keepdims=True)

@@ -152,26 +152,30 @@ class Solution(_Doc):
 
 
 def sample_phase(ph: PhaseSolution, times: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    breaks = np.asarray(ph.mesh.breaks)
-    pts = ph.mesh.points
-    offsets = np.concatenate([[0], np.cumsum(pts)])
-    times = np.clip(times, breaks[0], breaks[-1])
+    """States and controls of a phase at ``times`` (clipped to the phase), from its collocation
+    polynomials.  The points in intervals of one degree are interpolated together (one
+    interpolation matrix for all of them, values gathered per point): a guess for a refined mesh
+    samples every node of it, and one interpolation per interval cost 0.2 ms each on the bunt."""
+    breaks = np.asarray(ph.mesh.breaks, float)
+    pts = np.asarray(ph.mesh.points, int)
+    offsets = np.concatenate([[0], np.cumsum(pts)]).astype(int)
+    times = np.clip(np.atleast_1d(np.asarray(times, float)), breaks[0], breaks[-1])
     which = np.clip(np.searchsorted(breaks, times, side="right") - 1, 0, len(pts) - 1)
-    S = {n: np.asarray(v, float) for n, v in ph.states.items()}
-    C = {n: np.asarray(v, float) for n, v in ph.controls.items()}
-    s_out = {n: np.empty(len(times)) for n in S}
-    c_out = {n: np.empty(len(times)) for n in C}
-    for k in np.unique(which):
-        sel = which == k
-        a, b = breaks[k], breaks[k + 1]
-        tau = 2.0 * (times[sel] - a) / (b - a) - 1.0 if b > a else np.zeros(sel.sum())
-        n = pts[k]
-        lo = offsets[k]
-        Ms = radau.interpolation_matrix(radau.state_nodes(n), tau)
-        for name, v in S.items():
-            s_out[name][sel] = Ms @ v[lo:lo + n + 1]
-        if C:
-            Mc = radau.interpolation_matrix(radau.lgr(n)[0], tau)
-            for name, v in C.items():
-                c_out[name][sel] = Mc @ v[lo:lo + n]
-    return s_out, c_out
+    a, b = breaks[which], breaks[which + 1]
+    width = b - a
+    tau = np.where(width > 0, 2.0 * (times - a) / np.where(width > 0, width, 1.0) - 1.0, 0.0)
+    s_names, c_names = list(ph.states), list(ph.controls)
+    X = np.array([np.asarray(ph.states[n], float) for n in s_names]) if s_names else np.zeros((0, offsets[-1] + 1))
+    U = np.array([np.asarray(ph.controls[n], float) for n in c_names]) if c_names else np.zeros((0, offsets[-1] + 1))
+    Xs = np.empty((len(s_names), len(times)))
+    Us = np.empty((len(c_names), len(times)))
+    degree = pts[which]
+    for n in np.unique(degree):
+        sel = np.flatnonzero(degree == n)
+        idx = offsets[which[sel]][:, None] + np.arange(n + 1)[None, :]  # points x (n+1) node indices
+        Ms = radau.interpolation_matrix(radau.state_nodes(int(n)), tau[sel])
+        Xs[:, sel] = np.einsum("vpi,pi->vp", X[:, idx], Ms)
+        if c_names:
+            Mc = radau.interpolation_matrix(radau.lgr(int(n))[0], tau[sel])
+            Us[:, sel] = np.einsum("vpi,pi->vp", U[:, idx[:, :n]], Mc)
+    return dict(zip(s_names, Xs)), dict(zip(c_names, Us))
