@@ -275,8 +275,10 @@ MEMORY_MB = int(os.environ.get("COSTATE_REL_MEMORY_MB", 480))
 
 def test_a_solve_over_its_memory_limit_during_load(make_server, tmp_path):
     srv = make_server(workers=2, env={**FAST, "COSTATE_JOB_MEMORY_MB": str(MEMORY_MB)}).start()
-    huge = {"problem": "goddard", "options": {"mesh": {"initial_intervals": 1000, "initial_points": 12,
-                                                         "max_points": 12, "max_total_points": 200_000}}}
+    # 1000 x 20 points: the NLP written once (not per node) and its derivatives left in MX made
+    # 1000 x 12 fit into the limit (it solved); at 20 points IPOPT's KKT system does not
+    huge = {"problem": "goddard", "options": {"mesh": {"initial_intervals": 1000, "initial_points": 20,
+                                                         "max_points": 20, "max_total_points": 200_000}}}
     with srv.client() as c:
         r = c.post("/jobs", json=huge)
         assert r.status_code == 202, r.text
