@@ -78,6 +78,8 @@ def test_a_job_followed_from_queued_to_live_to_final(store, solved):
     assert store.finish(claimed["seq"], OWNER, "succeeded", result={"status": sol.status, "objective": sol.objective},
                         document=final)
     assert src.poll() is True and src.kind == "final" and src.done
+    # (the store keeps the solution's NLP point apart: clients and viewers read the rest)
+    final = json.dumps({k: v for k, v in json.loads(final).items() if k != "nlp"}, separators=(",", ":"))
     assert src.body == final and "succeeded" in src.progress_text()
 
     # A viewer of it: the downloads are the document shown.
