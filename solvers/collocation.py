@@ -49,7 +49,8 @@ REFINE = {**WARM, "warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
 DUAL = {**REFINE, "mu_init": 1e-9}
 #: A refinement whose previous mesh had dynamics errors within this many times the tolerance starts with
 #: DUAL's barrier parameter (the bunt's last refinements 10-14 -> 2-7 IPOPT iterations); earlier,
-#: farther ones with REFINE's (1e-9 there doubled flight-level-climb's iterations on its first meshes).
+#: farther ones with REFINE's (1e-9 there doubled flight-level-climb's iterations on its first meshes), but in
+#: a solve restarted from another solve's point, whose meshes are all near that solve's final one.
 NEAR = 10.0
 #: A restart from another solve whose point is far from stationary at this solve's parameters (dual
 #: infeasibility above FAR: the objective's weights changed) starts with a larger barrier parameter, so
@@ -130,7 +131,10 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             duals, start = (np.asarray(restart.lam_w), np.asarray(restart.lam_g)), "dual"
         elif it > 0 and kept is not None:
             # Near the tolerance the refined mesh's optimum is close: start as from a solved point.
-            duals, start = transfer_duals(*kept, tr, meshes), "dual" if near else "refine"
+            # So it is in a solve restarted from another's point: its meshes are refinements of that
+            # solve's final one (F-8 x1(0) 0.466 -> 0.45: refinements 14+13+16+13+16+2 -> 9+7+6+4+3+2
+            # IPOPT iterations, the same meshes and optimum).
+            duals, start = transfer_duals(*kept, tr, meshes), "dual" if near or restart is not None else "refine"
 
         def nlp_report(e: dict[str, Any], it: int = it) -> None:
             report({**e, "mesh_iteration": it})
