@@ -5,8 +5,9 @@ states, controls, bounds, boundary values, the objective, and the initial
 guess costate's ``solvers/guess.py`` builds from that spec (states linear in
 the phase fraction between their initial and final values or guesses, each
 control constant at its guess or at the middle of its bounds, tf at its guess).
-The scale factors are costate's automatic ones (``solvers/collocation.py``
-``_scales``/``_auto``), so the baseline is the same NLP, variable for variable.
+The scale factors are costate's automatic ones (``solvers/scaling.py``
+``default_scales``/``_auto``, written again here on purpose: no costate imports), so the
+baseline is the same NLP, variable for variable.
 
 Plain Python and NumPy only: it is imported by the CasADi baseline, by rockit
 and by pycollo, which may run in another virtual environment.  ``dynamics``
