@@ -45,8 +45,9 @@ class PhaseModel:
     #: per path constraint: True when it involves no control (only those are refined between nodes:
     #: in LGR a control exists only at the collocation points)
     path_state_only: list[bool] = field(default_factory=list)
-    #: (degree, tolerance) -> the re-simulation integrator of one interval (solvers.verify)
-    integrators: dict[tuple[int, float], ca.Function] = field(default_factory=dict)
+    #: (degree, tolerance, "") -> the re-simulation integrator of one interval, (degree, tolerance,
+    #: "x K") -> that chained over K intervals (solvers.verify)
+    integrators: dict[tuple[int, float, str], ca.Function] = field(default_factory=dict)
     #: the node function's derivative blocks (solvers.transcription.node_blocks), made on first use
     blocks: Any = None
     #: the node function's integrands alone, (x, u, t, t0, tf, s, p) -> q, made on first use

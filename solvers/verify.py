@@ -1,9 +1,9 @@
 """Independent checks of a collocation solution.
 
 * the control, as the solution's own polynomials, re-simulated from each
-  phase's initial state with a high-accuracy integrator (CVODES, BDF with
-  tolerance ``verification.rtol``), interval by interval; the state error at
-  each phase's end is reported;
+  phase's initial state with a high-accuracy integrator (CVODES with tolerance
+  ``verification.rtol``), interval by interval; the state error at each
+  phase's end is reported;
 * path constraints and state bounds evaluated between the nodes, on
   ``samples_per_interval`` evenly spaced points of every interval.
 """
@@ -25,14 +25,11 @@ from .bounds import Bounds, magnitude
 from .model import Model
 
 
-_EMPTY = ca.DM()
-
-
 def interval_integrator(pm: Any, n: int, rtol: float) -> ca.Function:
     """CVODES over one mesh interval in normalised time sigma in [0, 1], the control being the
     interval's degree n-1 polynomial through its n LGR values (parameters), so the whole
     re-simulation of an interval runs in compiled code.  Cached on the phase model."""
-    key = (n, rtol)
+    key = (n, rtol, "")
     cached = pm.integrators.get(key)
     if cached is not None:
         return cached
@@ -64,6 +61,67 @@ def interval_integrator(pm: Any, n: int, rtol: float) -> ca.Function:
     return fn
 
 
+@lru_cache(maxsize=256)
+def _raise_degree(n: int, N: int) -> np.ndarray:
+    """(N x n): a degree n-1 polynomial's values at N >= n LGR points from those at its n."""
+    return radau.interpolation_matrix(radau.lgr(n)[0], radau.lgr(N)[0])
+
+
+def _accumulated(pm: Any, N: int, K: int, rtol: float) -> ca.Function:
+    """The interval integrator chained over K intervals in one call (cached on the phase model with
+    the integrators: a warm re-solve keeps its mesh).  (Calling it per interval from Python cost
+    30-60 us of the 150-300 a call takes.)"""
+    key = (N, rtol, f"x {K}")
+    fn = pm.integrators.get(key)
+    if fn is None:
+        fn = pm.integrators[key] = interval_integrator(pm, N, rtol).mapaccum(f"resim_{K}", K, ["x0"], ["xf"])
+    return fn
+
+
+def _resimulate(pm: Any, ps: PhaseSolution, S: np.ndarray, P: np.ndarray, rtol: float) -> tuple[np.ndarray, str]:
+    """The phase's final state re-simulated from its initial one under its control polynomials, or
+    why that failed.  One integrator of the phase's highest degree N (each interval's control raised
+    to it, exactly), so a phase builds one CVODES instance, not one per degree (2 ms each: 16 on the
+    bunt's final mesh), chained over the intervals in one call; where that fails, again interval by
+    interval, to name the interval.  (CVODES's Adams method was 1.5x faster than its BDF at the same
+    tolerance, but its global error on F-8's arcs was 7x larger: 1.1e-8 against 1.6e-9.)"""
+    pts = list(ps.mesh.points)
+    N, K = max(pts, default=1), len(pts)
+    off = np.concatenate([[0], np.cumsum(pts)]).astype(int)
+    Un = np.array([ps.controls[c] for c in pm.controls], float).reshape(len(pm.controls), len(ps.time))
+    U = np.zeros((Un.shape[0], N, K))
+    for n in sorted(set(pts)):
+        ks = np.array([k for k in range(K) if pts[k] == n])
+        idx = off[ks][:, None] + np.arange(n)[None, :]  # intervals x n
+        U[:, :, ks] = np.einsum("Nn,cKn->cNK", _raise_degree(n, N), Un[:, idx])
+    br = np.asarray(ps.mesh.breaks, float)
+    rest = np.concatenate([[ps.t0, ps.tf], S, P])
+    # An interval of negative length (a switching-time arc that the NLP let run slightly backwards)
+    # is not flown: time does not run backwards, so the state error shows such an arc.
+    cols = np.vstack([U.reshape(-1, K, order="F"), br[:-1], np.maximum(br[1:], br[:-1]),
+                      np.repeat(rest[:, None], K, axis=1)])
+    x0 = ca.DM([ps.states[s][0] for s in pm.states])
+    if K:
+        try:
+            x = _accumulated(pm, N, K, rtol)(x0=x0, p=ca.DM(cols))["xf"][:, -1]
+            if x.is_regular():
+                return np.asarray(x.nonzeros(), float), ""
+        except RuntimeError:
+            pass
+    x = x0
+    for k in range(K):
+        a, b = br[k], br[k + 1]
+        p = ca.DM(cols[:, k])
+        try:
+            x = interval_integrator(pm, N, rtol)(x0=x, p=p)["xf"]
+        except RuntimeError as err:
+            return np.asarray(x.nonzeros(), float), \
+                f"integrator failed on [{a:.6g}, {b:.6g}]: {str(err).splitlines()[0]}"
+        if not x.is_regular():
+            return np.asarray(x.nonzeros(), float), f"the state left the finite numbers on [{a:.6g}, {b:.6g}]"
+    return np.asarray(x.nonzeros(), float), ""
+
+
 def verify(spec: Spec, model: Model, sol: Solution, P: list[float], env: dict[str, float], bounds: Bounds,
            opts: Options, base: Verification) -> Verification:
     Pv = np.asarray(P, float)
@@ -75,37 +133,10 @@ def verify(spec: Spec, model: Model, sol: Solution, P: list[float], env: dict[st
         ps = sol.phases[i]
         b = bounds.phases[i]
         entry: dict[str, Any] = {"phase": pm.name}
-        # Re-simulation.  (The state stays a DM from interval to interval and each interval's
-        # parameters are one DM: NumPy in and out of every integrator call cost 40-70 us of the
-        # 100-200 us a call takes.)
-        x = ca.DM([ps.states[s][0] for s in pm.states])
-        ok = True
-        pts = list(ps.mesh.points)
-        off = np.concatenate([[0], np.cumsum(pts)]).astype(int)
-        Un = np.array([ps.controls[c] for c in pm.controls], float).reshape(len(pm.controls), len(ps.time))
-        rest = np.concatenate([[ps.t0, ps.tf], S, Pv])
-        args = None
-        for k, n in enumerate(pts):
-            a, bnd = ps.mesh.breaks[k], ps.mesh.breaks[k + 1]
-            if bnd <= a:
-                continue
-            p = ca.DM(np.concatenate([Un[:, off[k]:off[k] + n].ravel(order="F"), [a, bnd], rest]))
-            fn = interval_integrator(pm, n, opts.verification.rtol)
-            if args is None:
-                args = [_EMPTY] * fn.n_in()
-                ix, ip, out = fn.index_in("x0"), fn.index_in("p"), fn.index_out("xf")
-            args[ix], args[ip] = x, p
-            try:
-                x = fn.call(args)[out]
-            except RuntimeError as err:
-                entry["resimulation"] = f"integrator failed on [{a:.6g}, {bnd:.6g}]: {str(err).splitlines()[0]}"
-                ok = False
-                break
-            if not x.is_regular():
-                entry["resimulation"] = f"the state left the finite numbers on [{a:.6g}, {bnd:.6g}]"
-                ok = False
-                break
-        x = np.asarray(x.nonzeros(), float)
+        x, failure = _resimulate(pm, ps, S, Pv, opts.verification.rtol)
+        ok = not failure
+        if failure:
+            entry["resimulation"] = failure
         xf = np.array([ps.states[s][-1] for s in pm.states])
         if ok:
             diff = x - xf
