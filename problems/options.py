@@ -44,6 +44,11 @@ class NLPOptions(_Strict):
     linear_solver: Literal["mumps", "spral", "ma27", "ma57", "ma86", "ma97"] = "mumps"
     print_level: int = Field(0, ge=0, le=12)
     hessian: Literal["exact", "limited-memory"] = "exact"
+    control_regularization: float = Field(
+        0.0, ge=0, le=1, description="Weight of a penalty on each control's differences between neighbouring "
+        "collocation points (scaled controls), added to the scaled objective that IPOPT minimises but not to the "
+        "reported objective: damps the node-to-node ringing of a control on a singular arc. 0 = off; 1e-6 is a "
+        "start. The NLP objective in progress events includes it; minlp.strategy bonmin does not apply it.")
 
 
 class MINLPOptions(_Strict):

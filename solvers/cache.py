@@ -61,12 +61,13 @@ def model(spec: Spec, relaxation: Relaxation) -> Model:
     return m
 
 
-def transcription(m: Model, degrees: list[list[int]]) -> Transcription:
-    """The NLP of ``m`` on meshes of these per-phase degrees (IPOPT instances per option set inside)."""
-    key = (id(m), tuple(tuple(d) for d in degrees))
+def transcription(m: Model, degrees: list[list[int]], regularization: float = 0.0) -> Transcription:
+    """The NLP of ``m`` on meshes of these per-phase degrees, with this control regularization
+    (IPOPT instances per option set inside)."""
+    key = (id(m), tuple(tuple(d) for d in degrees), float(regularization))
     tr = _transcriptions.get(key)
     if tr is None:
-        tr = Transcription(m, degrees)
+        tr = Transcription(m, degrees, regularization)
         _transcriptions[key] = tr
         while len(_transcriptions) > MAX_TRANSCRIPTIONS:
             _transcriptions.popitem(last=False)

@@ -121,7 +121,7 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             stop = "wall-time limit"
             limited = True
             break
-        tr = cache.transcription(model, [m.points for m in meshes])
+        tr = cache.transcription(model, [m.points for m in meshes], opts.nlp.control_regularization)
         w0, lbw, ubw, lbg, ubg = pack(tr, model, bounds, guess, scales)
         p = tr.parameters(P, meshes, scales)
         sign = -1.0 if spec.objective.sense == "maximize" else 1.0

@@ -95,7 +95,7 @@ class NLPResult:
     lam_w: np.ndarray
     lam_g: np.ndarray
     g: np.ndarray
-    f: float
+    f: float  # the scaled objective, without the control regularization's penalty
     status: str
     return_status: str
     iterations: int
@@ -159,10 +159,12 @@ class _Progress(ca.Callback):
 class Transcription:
     """The NLP of a model on a mesh structure (per-phase degree sequences)."""
 
-    def __init__(self, model: Model, degrees: list[list[int]]):
+    def __init__(self, model: Model, degrees: list[list[int]], regularization: float = 0.0):
         t_start = time.perf_counter()
         self.model = model
         self.degrees = degrees
+        #: weight of the penalty on neighbouring control differences (options.nlp.control_regularization)
+        self.regularization = float(regularization)
         # The NLP is written once, with the node outputs Y (every phase's f, g, q at its nodes) as
         # symbols: the "rest" (defects, scaling, quadratures, links, events, objective), whose
         # derivatives _assembled_derivatives takes; IPOPT's NLP is the rest inlined with Y the node
@@ -329,7 +331,36 @@ class Transcription:
 
         quads = ca.vertcat(*[e[4] for e in ends])
         Y = ca.vertcat(*[ca.vec(y) for y in Ysyms]) if Ysyms else ca.MX(0, 1)
-        return ca.vertcat(*w_parts), ca.vertcat(*p_parts), J / Js, ca.vertcat(*g_parts), quads, Y, args
+        w = ca.vertcat(*w_parts)
+        R = self._penalty_of(w, n_w)
+        self.penalty = ca.Function("penalty", [w], [R]) if self.regularization else None
+        return w, ca.vertcat(*p_parts), J / Js + R, ca.vertcat(*g_parts), quads, Y, args
+
+    def _penalty_differences(self, n_w: int) -> Any:
+        """D (differences x nw): each scaled control's differences between neighbouring collocation
+        points of a phase (across interval boundaries too)."""
+        rows, cols, vals, r = [], [], [], 0
+        for lay in self.layouts:
+            for c in range(lay.nu):
+                idx = lay.u[c]
+                for j in range(lay.N - 1):
+                    rows += [r, r]
+                    cols += [int(idx[j + 1]), int(idx[j])]
+                    vals += [1.0, -1.0]
+                    r += 1
+        return ca.DM.triplet(rows, cols, ca.DM(vals), r, n_w)
+
+    def _penalty_of(self, w: Any, n_w: int) -> Any:
+        """The control regularization: ``eps * sum (u_{j+1} - u_j)^2`` over neighbouring collocation
+        points, in scaled controls, added to the scaled objective.  It damps the node-to-node
+        ringing of a control on a singular arc, where the NLP is nearly indifferent to it
+        (flight-level-climb: 6431 points and 9 s without it; with 1e-6, 258 points, 0.4 s, tf
+        +2e-4 s); for a smooth control it vanishes as the mesh is refined, and a jump costs eps
+        times its square.  Its Hessian is the constant ``2 eps D'D``, added in :meth:`_rest_hessian`."""
+        if not self.regularization:
+            return ca.MX(0.0)
+        self._D = self._penalty_differences(n_w)
+        return self.regularization * ca.sumsqr(ca.mtimes(self._D, w))
 
     def prepare(self, ipopt: dict[str, Any]) -> float:
         """Select the IPOPT instance for ``ipopt`` (building it when new); the seconds spent building."""
@@ -471,6 +502,10 @@ class Transcription:
             v = ca.mtimes(ca.DM.triplet(zF.tolist(), list(range(len(zF))), ca.DM.ones(len(zF)), nz, len(zF)), c)
             e = ca.DM.triplet([lay.t0, lay.tf], [0, 0], ca.DM([1.0, -1.0]), nz, 1)
             H = H + ca.mtimes(v, e.T) + ca.mtimes(e, v.T)
+        # (c) the control regularization, a constant quadratic in w (not among the end variables of (b))
+        if self.regularization:
+            DtD = 2.0 * self.regularization * ca.mtimes(self._D.T, self._D)
+            H = H + lf * ca.diagcat(DtD, ca.DM(nz - self.nw, nz - self.nw))
         # (b) the objective and the events, in the end variables (small: in SX)
         zi = self._end_variables(ys, offsets)
         ev = self.event_index.tolist()
@@ -510,10 +545,13 @@ class Transcription:
         seconds = time.perf_counter() - t0
         stats = self.solver.stats()
         rs = str(stats.get("return_status", "unknown"))
+        f = float(out["f"])
+        if self.penalty is not None:
+            f -= float(self.penalty(out["x"]))
         return NLPResult(
             w=np.asarray(out["x"]).ravel(), lam_w=np.asarray(out["lam_x"]).ravel(),
             lam_g=np.asarray(out["lam_g"]).ravel(), g=np.asarray(out["g"]).ravel(),
-            f=float(out["f"]), status=_status(rs), return_status=rs,
+            f=f, status=_status(rs), return_status=rs,
             iterations=int(stats.get("iter_count", 0)), seconds=seconds,
             success=bool(stats.get("success", False)))
 

@@ -27,6 +27,11 @@ phases:
       h: V*sin(gamma)
 objective:
   minimize: tf
+options:
+  # theta's arc between its bounds is singular: without a penalty on its node-to-node differences it
+  # rings there, and refinement chases the ringing to 6431 points (9 s, tf 74.01173); with it, 258
+  # points (0.4 s, tf 74.01193).
+  nlp: {control_regularization: 1.0e-6}
 view:
   phase_space: [V, gamma, h]
 metadata:

@@ -24,16 +24,19 @@ def spec_of(name: str):
         else library.get(name)
 
 
-@pytest.mark.parametrize("name, degrees", [
-    ("bunt", [[4, 3, 5], [3, 6]]),
-    ("lotka-volterra", [[3, 4, 3]]),
-    ("double-integrator-target", [[3, 5]]),
-    ("two-phase-transfer", [[4, 3], [3, 3, 5]]),
+@pytest.mark.parametrize("name, degrees, regularization", [
+    ("bunt", [[4, 3, 5], [3, 6]], 0.0),
+    ("lotka-volterra", [[3, 4, 3]], 0.0),
+    ("double-integrator-target", [[3, 5]], 0.0),
+    ("two-phase-transfer", [[4, 3], [3, 3, 5]], 0.0),
+    # with the control regularization's penalty (options.nlp.control_regularization)
+    ("bunt", [[4, 3, 5], [3, 6]], 0.3),
+    ("flight-level-climb", [[3, 4, 3]], 1e-2),
 ])
-def test_assembled_derivatives_equal_ad(name, degrees):
+def test_assembled_derivatives_equal_ad(name, degrees, regularization):
     spec = spec_of(name)
     model = build_model(spec, "convexified")
-    tr = Transcription(model, degrees[:len(model.phases)])
+    tr = Transcription(model, degrees[:len(model.phases)], regularization)
     d = tr._assembled_derivatives()
     ad = ca.nlpsol("ad", "ipopt", tr._nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
     rng = np.random.default_rng(7)

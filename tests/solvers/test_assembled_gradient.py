@@ -24,18 +24,19 @@ def spec_of(name: str):
         else library.get(name)
 
 
-@pytest.mark.parametrize("name, degrees", [
-    ("bunt", [[4, 3, 5], [3, 6]]),
-    ("lotka-volterra", [[3, 4, 3]]),
-    ("brachistochrone", [[3, 3, 4]]),
-    ("goddard", [[3, 5]]),
-    ("moon-lander", [[3, 4]]),
-    ("two-phase-transfer", [[4, 3], [3, 3, 5]]),
+@pytest.mark.parametrize("name, degrees, regularization", [
+    ("bunt", [[4, 3, 5], [3, 6]], 0.0),
+    ("lotka-volterra", [[3, 4, 3]], 0.0),
+    ("brachistochrone", [[3, 3, 4]], 0.0),
+    ("goddard", [[3, 5]], 0.0),
+    ("moon-lander", [[3, 4]], 0.0),
+    ("two-phase-transfer", [[4, 3], [3, 3, 5]], 0.0),
+    ("goddard", [[3, 5]], 0.2),  # with the control regularization's penalty
 ])
-def test_assembled_gradient_equals_ad(name, degrees):
+def test_assembled_gradient_equals_ad(name, degrees, regularization):
     spec = spec_of(name)
     model = build_model(spec, "convexified")
-    tr = Transcription(model, degrees[:len(model.phases)])
+    tr = Transcription(model, degrees[:len(model.phases)], regularization)
     grad_f = tr._assembled_derivatives()["grad_f"]
     # AD of the NLP written with the full node function (the objective through every node output)
     w, p = tr._nlp["x"], tr._nlp["p"]
