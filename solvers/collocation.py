@@ -20,7 +20,7 @@ from problems.solution import MeshIteration, NLPState, ProblemInfo, Solution
 from problems import radau
 from problems.spec import Spec
 
-from . import cache, diagnostics, guess as guesses, verify
+from . import cache, diagnostics, guess as guesses, ringing, verify
 from .bounds import Bounds, numeric_bounds
 from .document import document
 from .mesh import PhaseSnapshot, RefineState, initial_mesh, phase_errors, refine
@@ -219,6 +219,7 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             timing["verification"] = time.perf_counter() - t_v
         else:
             best.verification.phases = [{"phase": ph.name, "skipped": SKIPPED} for ph in best.phases]
+        best.diagnostics += ringing.find(best, opts.nlp.control_regularization)
         if kept is not None:
             best.nlp = _nlp_state(structure, *kept, scales)
     else:

@@ -174,3 +174,15 @@ def test_console_script(files):
     done = _run("validate", str(files["newline-key.json"]))
     assert done.returncode == 2, done.stderr
     assert len(done.stdout.splitlines()) == 2
+
+
+def test_solve_notes_a_ringing_control(tmp_path, capsys):
+    # flight-level-climb without its control regularization: theta zigzags on its singular arc
+    out = tmp_path / "sol.json"
+    code = main(["solve", "flight-level-climb", "--option", "nlp.control_regularization=0",
+                 "--option", "mesh.tolerance=1e-5", "--out", str(out), "--quiet"])
+    assert code == 0
+    notes = [line for line in capsys.readouterr().err.splitlines() if line.startswith("note: ")]
+    assert len(notes) == 1 and "control theta of phase climb zigzags" in notes[0]
+    assert "options.nlp.control_regularization" in notes[0]
+    assert json.loads(out.read_text())["diagnostics"][0]["kind"] == "ringing"

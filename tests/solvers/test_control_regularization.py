@@ -9,6 +9,7 @@ import pytest
 
 from problems import SpecError, library
 from solvers import solve
+from solvers.ringing import _zigzag
 
 
 def _ringing(sol, t_from: float, t_to: float) -> float:
@@ -37,6 +38,11 @@ def test_the_flight_level_climbs_singular_arc_stops_ringing():
     # the reported objective is the spec's (tf), without the penalty
     assert smooth.objective == smooth.phases[0].tf
     assert smooth.verification.resimulated_terminal_error < 1e-5
+    # the plain solution says where theta rings, and what damps it
+    (note,) = [d for d in plain.diagnostics if d["kind"] == "ringing"]
+    assert note["item"] == "controls.theta" and 0 < note["from"] < 15 and 45 < note["to"] < 74
+    assert "control_regularization" in note["message"]
+    assert not [d for d in smooth.diagnostics if d["kind"] == "ringing"]
 
 
 def test_the_penalty_changes_the_solution_but_not_the_reported_objective():
@@ -55,3 +61,18 @@ def test_a_negative_weight_is_refused():
     with pytest.raises(SpecError) as err:
         solve(library.get("brachistochrone"), options={"nlp.control_regularization": -1e-6})
     assert [i.path for i in err.value.issues] == ["options.nlp.control_regularization"]
+
+
+def test_the_zigzag_detector():
+    t = np.linspace(0, 1, 200)
+    assert _zigzag(np.sin(6 * t)) is None  # smooth
+    assert _zigzag(np.where(t < 0.4, -1.0, 1.0)) is None  # bang-bang
+    jump = np.where(t < 0.5, 0.0, 1.0)
+    jump[99:103] += [0.05, -0.05, 0.05, -0.05]  # a jump's overshoot
+    assert _zigzag(jump) is None
+    assert _zigzag(np.sin(3 * t) + 1e-5 * (-1.0) ** np.arange(200)) is None  # too small to matter
+    saw = 0.2 + np.where(np.arange(200) % 3 == 0, 0.03, np.where(np.arange(200) % 3 == 1, 0.0, -0.1))
+    saw[:50] = 0.4  # flat, then a per-interval sawtooth as on flight-level-climb's 3-point intervals
+    a, b, amplitude = _zigzag(saw)
+    assert 45 <= a <= 55 and b >= 190 and amplitude == pytest.approx(0.065)
+    assert _zigzag(np.cos(t) + 0.01 * (-1.0) ** np.arange(200)) is not None  # node-to-node alternation
