@@ -484,9 +484,10 @@ class Transcription:
         """The Hessian of the rest's Lagrangian in z = (w, Y), without CasADi's Hessian of the whole
         rest (its sparsity and star colouring alone cost 12 of Goddard 200x3's 17 ms).  The rest is
         linear but for (a) the defects' terms -F h / xs, h = (tf - t0) ts half, bilinear in F and
-        (t0, tf): written out here; and (b) the objective and the events, functions of the phases'
-        end states, times, integrals (bilinear in the integrands and the times) and static
-        parameters: differentiated by CasADi in those few variables alone."""
+        (t0, tf): written out here; (b) the control regularization's penalty, a constant quadratic
+        in the controls; and (c) the objective and the events, functions of the phases' end states,
+        times, integrals (bilinear in the integrands and the times) and static parameters:
+        differentiated by CasADi in those few variables alone."""
         w2, p2, Ysym, f2, g2 = self._rest
         nz = self.nw + int(offsets[-1])
         # (a) the defects: d2/dF_jk dt0 = -d2/dF_jk dtf = lg_jk ts half_k / xs_j, i.e. per phase the
@@ -502,11 +503,11 @@ class Transcription:
             v = ca.mtimes(ca.DM.triplet(zF.tolist(), list(range(len(zF))), ca.DM.ones(len(zF)), nz, len(zF)), c)
             e = ca.DM.triplet([lay.t0, lay.tf], [0, 0], ca.DM([1.0, -1.0]), nz, 1)
             H = H + ca.mtimes(v, e.T) + ca.mtimes(e, v.T)
-        # (c) the control regularization, a constant quadratic in w (not among the end variables of (b))
+        # (b) the control regularization (the controls are not among the end variables of (c))
         if self.regularization:
             DtD = 2.0 * self.regularization * ca.mtimes(self._D.T, self._D)
             H = H + lf * ca.diagcat(DtD, ca.DM(nz - self.nw, nz - self.nw))
-        # (b) the objective and the events, in the end variables (small: in SX)
+        # (c) the objective and the events, in the end variables (small: in SX)
         zi = self._end_variables(ys, offsets)
         ev = self.event_index.tolist()
         end, Sel = self._in_end_variables(lf * f2 + (ca.dot(lg[ev], g2[ev]) if ev else 0), zi, [lf, lg])

@@ -1,9 +1,9 @@
 """Independent checks of a collocation solution.
 
 * the control, as the solution's own polynomials, re-simulated from each
-  phase's initial state with a high-accuracy integrator (CVODES with tolerance
-  ``verification.rtol``), interval by interval; the state error at each
-  phase's end is reported;
+  phase's initial state with a high-accuracy integrator (CVODES, BDF with
+  tolerance ``verification.rtol``) over its intervals in turn; the state error
+  at each phase's end is reported;
 * path constraints and state bounds evaluated between the nodes, on
   ``samples_per_interval`` evenly spaced points of every interval.
 """
