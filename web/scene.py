@@ -88,6 +88,8 @@ class Track:
     units: dict[str, str]
     labels: dict[str, str]
     warnings: list[str] = field(default_factory=list)
+    #: what the solver noticed in a solution that solved (a control zigzagging on a singular arc)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def t0(self) -> float:
@@ -397,7 +399,8 @@ def build_track(solution: Solution, spec: Spec | None = None, parameters: Mappin
                  axis_units=[_unit_of(spec, a) for a in axes], phases=phases, switches=switches,
                  has_attitude=parsed_att is not None and all(p.angles is not None for p in phases),
                  status=solution.status, objective=solution.objective, summary=summary, names=names,
-                 units=units, labels=labels, warnings=warnings)
+                 units=units, labels=labels, warnings=warnings,
+                 notes=[d["message"] for d in solution.diagnostics if d.get("kind") == "ringing" and "message" in d])
 
 
 class Hints:

@@ -213,6 +213,8 @@ class Viewer:
             tr = self.tracks[i]
             if tr is not None and tr.warnings:
                 lines.append("view hints: " + md("; ".join(tr.warnings[:3])[:600]))
+            if tr is not None:
+                lines += ["note: " + md(n[:600]) for n in tr.notes[:2]]
             for p in src.problems[-2:]:
                 lines.append(md(p[:600]))
         return "\n\n".join(lines)

@@ -142,3 +142,12 @@ def test_bunt_hints_use_the_models_expressions():
 def test_round_numbers():
     assert nice_step(30_000, 10) == 5000 and nice_step(1.0, 10) == 0.1 and nice_step(0.0) == 1.0
     assert format_length(5000, "m") == "5 km" and format_length(20, "m") == "20 m"
+
+
+def test_a_ringing_control_becomes_a_note(brach):
+    spec, sol = brach
+    assert build_track(sol, spec).notes == []
+    noted = sol.model_copy(update={"diagnostics": [
+        {"kind": "ringing", "phase": "descent", "item": "controls.theta", "message": "control theta zigzags"},
+        {"kind": "on_bound", "item": "controls.theta", "fraction": 0.6}]})
+    assert build_track(noted, spec).notes == ["control theta zigzags"]

@@ -324,3 +324,18 @@ def test_sweep_viewer_overlays_its_members(server, new_context):
     assert f"sweep {sweep_id[:8]} of brachistochrone" in body
     for label in ("xf=1", "xf=2", "xf=3"):
         assert page.get_by_role("checkbox", name=label).count() == 1
+
+
+def test_a_ringing_control_shows_as_a_note(server, new_context):
+    # flight-level-climb without its control regularization: theta zigzags on its singular arc, and
+    # the viewer's header says so with the remedy
+    with server.client() as c:
+        job_id = submit(c, {"problem": "flight-level-climb",
+                            "options": {"nlp.control_regularization": 0, "mesh.tolerance": 1e-5}})
+        assert wait_for(c, job_id, timeout=240)["status"] == "succeeded"
+    ctx, _ = new_context()
+    page = ctx.new_page()
+    open_viewer(page, f"{server.url}/jobs/{job_id}/viewer/")
+    page.wait_for_function("() => document.body.innerText.includes('zigzags')", timeout=30000)
+    body = page.locator("body").inner_text()
+    assert "note: control theta of phase climb zigzags" in body and "control_regularization" in body
