@@ -332,35 +332,25 @@ class Transcription:
         quads = ca.vertcat(*[e[4] for e in ends])
         Y = ca.vertcat(*[ca.vec(y) for y in Ysyms]) if Ysyms else ca.MX(0, 1)
         w = ca.vertcat(*w_parts)
-        R = self._penalty_of(w, n_w)
-        self.penalty = ca.Function("penalty", [w], [R]) if self.regularization else None
+        self._D = self._penalty_differences(n_w) if self.regularization else None
+        R = self.regularization * ca.sumsqr(ca.mtimes(self._D, w)) if self._D is not None else ca.MX(0.0)
+        self.penalty = ca.Function("penalty", [w], [R]) if self._D is not None else None
         return w, ca.vertcat(*p_parts), J / Js + R, ca.vertcat(*g_parts), quads, Y, args
 
     def _penalty_differences(self, n_w: int) -> Any:
-        """D (differences x nw): each scaled control's differences between neighbouring collocation
-        points of a phase (across interval boundaries too)."""
-        rows, cols, vals, r = [], [], [], 0
-        for lay in self.layouts:
-            for c in range(lay.nu):
-                idx = lay.u[c]
-                for j in range(lay.N - 1):
-                    rows += [r, r]
-                    cols += [int(idx[j + 1]), int(idx[j])]
-                    vals += [1.0, -1.0]
-                    r += 1
-        return ca.DM.triplet(rows, cols, ca.DM(vals), r, n_w)
-
-    def _penalty_of(self, w: Any, n_w: int) -> Any:
-        """The control regularization: ``eps * sum (u_{j+1} - u_j)^2`` over neighbouring collocation
-        points, in scaled controls, added to the scaled objective.  It damps the node-to-node
-        ringing of a control on a singular arc, where the NLP is nearly indifferent to it
-        (flight-level-climb: 6431 points and 9 s without it; with 1e-6, 258 points, 0.4 s, tf
-        +2e-4 s); for a smooth control it vanishes as the mesh is refined, and a jump costs eps
-        times its square.  Its Hessian is the constant ``2 eps D'D``, added in :meth:`_rest_hessian`."""
-        if not self.regularization:
-            return ca.MX(0.0)
-        self._D = self._penalty_differences(n_w)
-        return self.regularization * ca.sumsqr(ca.mtimes(self._D, w))
+        """D (differences x nw) of the control regularization ``eps * |D w|^2``: each scaled control's
+        differences between neighbouring collocation points of a phase (across interval boundaries
+        too), added to the scaled objective.  It damps the node-to-node ringing of a control on a
+        singular arc, where the NLP is nearly indifferent to it (flight-level-climb: 6431 points and
+        9 s without it; with 1e-6, 258 points, 0.4 s, tf +2e-4 s); for a smooth control it vanishes
+        as the mesh is refined, and a jump costs eps times its square.  Its Hessian is the constant
+        ``2 eps D'D``, added in :meth:`_rest_hessian`."""
+        pairs = [(lay.u[c][1:], lay.u[c][:-1]) for lay in self.layouts for c in range(lay.nu) if lay.N > 1]
+        later = np.concatenate([a for a, _ in pairs]).astype(int) if pairs else np.zeros(0, int)
+        earlier = np.concatenate([b for _, b in pairs]).astype(int) if pairs else np.zeros(0, int)
+        r = np.arange(later.size)
+        return ca.DM.triplet(np.concatenate([r, r]).tolist(), np.concatenate([later, earlier]).tolist(),
+                             ca.DM(np.concatenate([np.ones(r.size), -np.ones(r.size)])), int(r.size), n_w)
 
     def prepare(self, ipopt: dict[str, Any]) -> float:
         """Select the IPOPT instance for ``ipopt`` (building it when new); the seconds spent building."""
@@ -504,7 +494,7 @@ class Transcription:
             e = ca.DM.triplet([lay.t0, lay.tf], [0, 0], ca.DM([1.0, -1.0]), nz, 1)
             H = H + ca.mtimes(v, e.T) + ca.mtimes(e, v.T)
         # (b) the control regularization (the controls are not among the end variables of (c))
-        if self.regularization:
+        if self._D is not None:
             DtD = 2.0 * self.regularization * ca.mtimes(self._D.T, self._D)
             H = H + lf * ca.diagcat(DtD, ca.DM(nz - self.nw, nz - self.nw))
         # (c) the objective and the events, in the end variables (small: in SX)
