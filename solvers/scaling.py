@@ -1,6 +1,6 @@
 """Default scale factors of a transcription: every variable and constraint of the NLP to O(1).
 
-States and controls by their bounds and the guess (:func:`_auto`), times by the guess's phase
+States and controls by their bounds and the guess (:func:`auto_scale`), times by the guess's phase
 times, path constraints and events by their bounds, the objective by its value at the guess; a
 scale given in the spec wins.  Scaling is what made the bunt solvable in one shot.
 """
@@ -28,14 +28,14 @@ def default_scales(spec: Spec, model: Model, bounds: Bounds, guess: list[guesses
         x = []
         for j, name in enumerate(pm.states):
             st = ph.states[name]
-            x.append(st.scale if st.scale else (_auto(b.x_lo[j], b.x_hi[j], g.X[j]) if auto else 1.0))
+            x.append(st.scale if st.scale else (auto_scale(b.x_lo[j], b.x_hi[j], g.X[j]) if auto else 1.0))
         u = []
         for k, name in enumerate(pm.controls):
             c = ph.controls.get(name)
             if c is not None and c.scale:
                 u.append(c.scale)
             else:
-                u.append(_auto(b.u_lo[k], b.u_hi[k], g.U[k]) if auto else 1.0)
+                u.append(auto_scale(b.u_lo[k], b.u_hi[k], g.U[k]) if auto else 1.0)
         xs.append(np.array(x))
         us.append(np.array(u))
         ts.append(max(abs(g.t0), abs(g.tf), abs(g.tf - g.t0), 1e-6) if auto else 1.0)
@@ -55,10 +55,16 @@ def default_scales(spec: Spec, model: Model, bounds: Bounds, guess: list[guesses
     return Scales(xs, us, ts, gs, ss, es, J)
 
 
-def _auto(lo: float, hi: float, values: np.ndarray) -> float:
+#: A guess whose largest entry is below this fraction of the bounds' magnitude (or of 1 with no bounds)
+#: is rounding noise (0.1 + 0.2 - 0.3 is 5.6e-17), not a size: it scales like a guess of exactly zero.
+GUESS_NOISE = 1e-9
+
+
+def auto_scale(lo: float, hi: float, values: np.ndarray) -> float:
+    """A variable's scale from its bounds and its guess: the guess's size, within [0.1, 1] of the bounds'."""
     gm = float(np.max(np.abs(values))) if values.size else 0.0
     bm = max([abs(v) for v in (lo, hi) if np.isfinite(v)] or [0.0])
-    if gm == 0.0:
+    if gm <= GUESS_NOISE * (bm or 1.0):
         return bm or 1.0
     if bm == 0.0:
         return gm
