@@ -1,12 +1,14 @@
 """The minimum time to climb with tabulated data: costate's spec against the same model written
-by hand in CasADi (through rockit), with the same tables, side by side in one run.
+by hand in CasADi (through rockit), with the same tables, side by side in one run; for both library
+climbs, ``min-time-to-climb`` (GPOPS-II's model: spherical Earth, Bryson's tables) and
+``min-time-to-climb-dymos`` (dymos's: flat Earth, tanh aerodynamic fits, its thrust and atmosphere).
 
     python bench/tables_climb.py                          # prints the table
     python bench/tables_climb.py --update BENCHMARKS.md   # also rewrites its '## Tables' section
 
-Rows, each in this process, cold (``solvers.cache.clear()`` before each costate solve):
+Rows per problem, each in this process, cold (``solvers.cache.clear()`` before each costate solve):
 
-- costate, refined: ``solvers.solve(library.get('min-time-to-climb'))`` as the library has it
+- costate, refined: ``solvers.solve(library.get(PROBLEM))`` as the library has it
   (straight-line guess, automatic scaling, refined to mesh tolerance 1e-6, verified);
 - costate, fixed grid: the same spec on K intervals of N_POINTS LGR points, no refinement, no estimate;
 - rockit (hand-written CasADi): rockit-meco's DirectCollocation, Radau, degree N_POINTS, K intervals,
@@ -37,32 +39,33 @@ from sections import write_section  # noqa: E402
 
 SECTION = "## Tables"
 PROBLEM = "min-time-to-climb"
+DYMOS = "min-time-to-climb-dymos"
 K = 20
 N_POINTS = 4
 IPOPT = {"tol": 1e-8, "acceptable_tol": 1e-6, "max_iter": 3000, "linear_solver": "mumps", "print_level": 0,
          "sb": "yes", "hessian_approximation": "exact", "mu_strategy": "adaptive"}
 
 
-def costate_refined() -> dict:
+def costate_refined(problem: str = PROBLEM) -> dict:
     cache.clear()
-    spec = library.get(PROBLEM)
+    spec = library.get(problem)
     t0 = time.perf_counter()
     sol = solve(spec)
     wall = time.perf_counter() - t0
-    return {"tool": "costate, refined to 1e-6", "wall": wall, "tf": sol.objective, "status": sol.status,
+    return {"problem": problem, "tool": "costate, refined to 1e-6", "wall": wall, "tf": sol.objective, "status": sol.status,
             "points": sum(sum(p.mesh.points) for p in sol.phases), "meshes": len(sol.mesh_history),
             "iterations": sum(m.nlp_iterations for m in sol.mesh_history),
             "error": sol.verification.max_relative_error}
 
 
-def costate_fixed() -> dict:
+def costate_fixed(problem: str = PROBLEM) -> dict:
     cache.clear()
-    spec = library.get(PROBLEM)
+    spec = library.get(problem)
     t0 = time.perf_counter()
     sol = solve(spec, options={"mesh": {"initial_intervals": K, "initial_points": N_POINTS, "max_iterations": 0,
                                         "estimate": False}})
     wall = time.perf_counter() - t0
-    return {"tool": f"costate, fixed grid ({K} x {N_POINTS})", "wall": wall, "tf": sol.objective, "status": sol.status,
+    return {"problem": problem, "tool": f"costate, fixed grid ({K} x {N_POINTS})", "wall": wall, "tf": sol.objective, "status": sol.status,
             "points": sum(sum(p.mesh.points) for p in sol.phases), "meshes": 1,
             "iterations": sum(m.nlp_iterations for m in sol.mesh_history), "error": None}
 
@@ -124,17 +127,90 @@ def rockit_hand_written() -> dict:
         sol = ocp.non_converged_solution
     wall = time.perf_counter() - t0
     st = sol.stats
-    return {"tool": f"rockit, hand-written CasADi ({K} x {N_POINTS})", "wall": wall, "tf": float(sol.value(ocp.T)),
+    return {"problem": PROBLEM, "tool": f"rockit, hand-written CasADi ({K} x {N_POINTS})", "wall": wall,
+            "tf": float(sol.value(ocp.T)),
             "status": st.get("return_status"), "points": N_POINTS * K, "meshes": 1,
             "iterations": int(st.get("iter_count", 0)), "error": None}
 
 
+def rockit_dymos() -> dict:
+    """dymos's model (the spec ``min-time-to-climb-dymos``) by hand: flat Earth, the aerodynamic fits
+    as ``casadi.if_else`` at Mach 1.15 as dymos switches, the spec's atmosphere and thrust tables."""
+    import rockit
+
+    spec = library.get(DYMOS)
+    c = spec.constants
+    tab = {n: _interp(spec, n) for n in spec.tables}
+    t0 = time.perf_counter()
+    ocp = rockit.Ocp(t0=0, T=rockit.FreeTime(350.0), scale=350.0)
+    r = ocp.state(scale=1e5)
+    h = ocp.state(scale=2e4)
+    v = ocp.state(scale=300.0)
+    gam = ocp.state(scale=1.0)
+    m = ocp.state(scale=2e4)
+    alpha = ocp.control(scale=0.1)
+    ft = c["m_per_ft"]
+
+    def atmosphere(hh):
+        z = hh * c["R0"] / (c["R0"] + hh)
+        return ft * ca.sqrt(c["gamma_R"] * tab["T_atm"](z / ft)), c["kgm3_per_slugft3"] * tab["rho_atm"](z / ft)
+
+    sos, rho = atmosphere(h)
+    M = v / sos
+    low = M < 1.15
+    CLa = ca.if_else(low, 3.44 + 1 / ca.cosh((M - 1) / 0.06) ** 2,
+                     3.44 + 1 / np.cosh(0.15 / 0.06) ** 2 - 0.96 / 0.63 * (M - 1.15))
+    CD0 = ca.if_else(low, 0.013 + 0.0144 * (1 + ca.tanh((M - 0.98) / 0.06)),
+                     0.013 + 0.0144 * (1 + np.tanh(0.17 / 0.06)) - 0.011 * (M - 1.15))
+    kappa = ca.if_else(low, 0.54 + 0.15 * (1 + ca.tanh((M - 0.9) / 0.06)),
+                       0.54 + 0.15 * (1 + np.tanh(0.25 / 0.06)) + 0.14 * (M - 1.15))
+    q = 0.5 * rho * v**2
+    L = q * c["S"] * CLa * alpha
+    D = q * c["S"] * (CD0 + kappa * CLa * alpha**2)
+    T = c["N_per_lbf"] * tab["thrust"](M, h / ft)
+    g = c["g"]
+    ocp.set_der(r, v * ca.cos(gam))
+    ocp.set_der(h, v * ca.sin(gam))
+    ocp.set_der(v, (T * ca.cos(alpha) - D) / m - g * ca.sin(gam))
+    ocp.set_der(gam, (T * ca.sin(alpha) + L) / (m * v) - g * ca.cos(gam) / v)
+    ocp.set_der(m, -T / (g * c["Isp"]))
+    for x, lo, hi, a, z in ((r, 0, 1e6, 0.0, None), (h, 0, 20000, 100.0, 20000.0), (v, 10, None, 135.964, None),
+                            (gam, -1.5, 1.5, 0.0, 0.0), (m, 10, 1e5, 19030.468, None)):
+        ocp.subject_to(lo <= x if hi is None else lo <= (x <= hi))
+        ocp.subject_to(ocp.at_t0(x) == a)
+        if z is not None:
+            ocp.subject_to(ocp.at_tf(x) == z)
+    for x, a, z in ((r, 0.0, 0.0), (h, 100.0, 20000.0), (v, 135.964, 283.159), (gam, 0.0, 0.0),
+                    (m, 19030.468, 19030.468)):  # the spec's straight lines
+        ocp.set_initial(x, a + (z - a) * ocp.t / 350.0)
+    ocp.subject_to(100 <= (h <= 20000))
+    ocp.subject_to(0.1 <= (M <= 1.8))
+    sos_f, _ = atmosphere(ocp.at_tf(h))
+    ocp.subject_to(ocp.at_tf(v) / sos_f == 1)
+    deg = np.pi / 180
+    ocp.subject_to(-8 * deg <= (alpha <= 8 * deg))
+    ocp.set_initial(alpha, 0.0)
+    ocp.subject_to(50 <= (ocp.T <= 400))
+    ocp.add_objective(ocp.T / 350.0)
+    ocp.solver("ipopt", {"ipopt": dict(IPOPT), "print_time": False, "error_on_fail": False})
+    ocp.method(rockit.DirectCollocation(N=K, M=1, degree=N_POINTS, scheme="radau"))
+    try:
+        sol = ocp.solve()
+    except RuntimeError:  # IPOPT did not converge: report where it stopped
+        sol = ocp.non_converged_solution
+    wall = time.perf_counter() - t0
+    st = sol.stats
+    return {"problem": DYMOS, "tool": f"rockit, hand-written CasADi ({K} x {N_POINTS})", "wall": wall,
+            "tf": float(sol.value(ocp.T)), "status": st.get("return_status"), "points": N_POINTS * K,
+            "meshes": 1, "iterations": int(st.get("iter_count", 0)), "error": None}
+
+
 def table(rows: list[dict]) -> str:
-    out = ["| model | wall [s] | tf [s] | status | collocation points | meshes | IPOPT iterations | "
-           "max relative error |", "|" + "---|" * 8]
+    out = ["| problem | model | wall [s] | tf [s] | status | collocation points | meshes | IPOPT iterations | "
+           "max relative error |", "|" + "---|" * 9]
     for r in rows:
         err = f"{r['error']:.1e}" if r["error"] is not None else "-"
-        out.append(f"| {r['tool']} | {r['wall']:.2f} | {r['tf']:.3f} | {r['status']} | {r['points']} | "
+        out.append(f"| `{r['problem']}` | {r['tool']} | {r['wall']:.2f} | {r['tf']:.3f} | {r['status']} | {r['points']} | "
                    f"{r['meshes']} | {r['iterations']} | {err} |")
     return "\n".join(out)
 
@@ -146,12 +222,15 @@ def main() -> None:
     import os
 
     load = os.getloadavg()
-    rows = [costate_refined(), costate_fixed(), rockit_hand_written()]
+    rows = [costate_refined(), costate_fixed(), rockit_hand_written(),
+            costate_refined(DYMOS), costate_fixed(DYMOS), rockit_dymos()]
     when = datetime.now(timezone.utc).strftime("%Y-%m-%d")
     text = (f"{SECTION}\n\n`python bench/tables_climb.py` on {when}: {machine()}; load average "
             f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (1/5/15 min) when the run started (the machine is "
             f"shared). One run of each, in one process, cold. The library's `{PROBLEM}` (six cubic tables: "
-            "atmosphere, aerodynamics, a 10 x 10 thrust table) as costate solves it, and the same equations "
+            "atmosphere, aerodynamics, a 10 x 10 thrust table) and `{DYMOS}` (dymos's model: three cubic "
+            "tables, atmosphere every 250 ft and a 19 x 19 thrust table, the aerodynamics as expressions) "
+            "as costate solves them, and the same equations "
             "and tables written by hand in CasADi through rockit (`casadi.interpolant('bspline')`, "
             "hand-written scale factors, piecewise-constant controls); see the script's docstring.\n\n"
             + table(rows) + "\n")

@@ -128,4 +128,6 @@ metadata:
     its 324.9 s could not be reproduced to 0.3 % (1.7 % apart): that is where the two differ (a
     cubic spline through all nine Mach points, which dips below the constant values under Mach
     0.8, gives 319.25 s).  dymos (about 321 s) uses other data and a flat
-    Earth, as its reference's setting says.
+    Earth, as its reference's setting says: that model is the library's
+    min-time-to-climb-dymos, with dymos's own files for every table, which converges to
+    324.63 s (dymos's 321.0 s is not its optimum either: see that spec's notes).

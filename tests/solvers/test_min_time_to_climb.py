@@ -3,6 +3,7 @@ atmosphere) through ``costate solve``, from the straight-line guess in h and v t
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from problems import library
@@ -26,3 +27,32 @@ def test_min_time_to_climb_through_the_cli(solve_cli):
     ph = sol.phases[0]
     assert ph.states["h"][-1] == pytest.approx(19994.88, abs=1e-3)
     assert ph.states["v"][-1] == pytest.approx(295.092, abs=1e-4)
+
+
+def test_min_time_to_climb_dymos_model_through_the_cli(solve_cli):
+    """dymos's model (flat Earth, tanh aerodynamic fits, its thrust table and atmosphere): the value
+    it converges to, dymos's asserted 321.0 s within dymos's own 2 %, and the gap to 321.0 the
+    spec's notes explain (321.0 within 0.3 % is not this model's optimum)."""
+    spec = library.get("min-time-to-climb-dymos")
+    assert spec.phases[0].guess is None
+    assert all(s.scale is None for s in spec.phases[0].states.values())
+    # the thrust table is dymos's 10 x 10 grid with every interval halved: its numbers verbatim
+    thrust = spec.tables["thrust"]
+    assert thrust.axes[0].breakpoints[::2] == pytest.approx([0.2 * i for i in range(10)])
+    assert thrust.values[0][::2][:3] == [30210, 28391.175, 24464.8] and thrust.values[18][-1] == 2481.122992
+    sol = solve_cli("min-time-to-climb-dymos")
+    assert sol.status == "optimal" and sol.message == "mesh tolerance met"
+    assert sol.objective == pytest.approx(324.631, abs=0.05)
+    (dymos,) = spec.metadata.references
+    assert dymos.value == 321.0 and sol.objective == pytest.approx(dymos.value, rel=dymos.tolerance)
+    assert 1.0 < 100 * (sol.objective / 321.0 - 1) < 1.3  # the measured gap the notes give
+    v = sol.verification
+    assert v.max_relative_error <= spec.options.mesh.tolerance
+    assert v.max_path_violation <= 1e-6
+    assert v.resimulated_terminal_error < 1e-5
+    assert not [d for d in sol.diagnostics if d.get("kind") not in ("ringing",)]
+    ph = sol.phases[0]
+    assert ph.states["h"][-1] == pytest.approx(20000.0, abs=1e-3)
+    assert ph.states["v"][-1] == pytest.approx(295.0719, abs=1e-3)  # Mach 1 at 20 km (dymos: 295.0719)
+    alpha = np.array(ph.controls["alpha"])
+    assert np.all(np.abs(alpha) <= np.deg2rad(8) + 1e-9)
