@@ -228,7 +228,7 @@ def main() -> None:
     text = (f"{SECTION}\n\n`python bench/tables_climb.py` on {when}: {machine()}; load average "
             f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (1/5/15 min) when the run started (the machine is "
             f"shared). One run of each, in one process, cold. The library's `{PROBLEM}` (six cubic tables: "
-            "atmosphere, aerodynamics, a 10 x 10 thrust table) and `{DYMOS}` (dymos's model: three cubic "
+            f"atmosphere, aerodynamics, a 10 x 10 thrust table) and `{DYMOS}` (dymos's model: three cubic "
             "tables, atmosphere every 250 ft and a 19 x 19 thrust table, the aerodynamics as expressions) "
             "as costate solves them, and the same equations "
             "and tables written by hand in CasADi through rockit (`casadi.interpolant('bspline')`, "

@@ -334,21 +334,26 @@ metadata:
   source: "dymos (OpenMDAO), dymos/examples/min_time_climb: min_time_climb_ode.py, aero/*.py, prop/*.py, dymos/models/eom/flight_path_eom_2d.py, dymos/models/atmosphere/atmos_1976.py; bounds, boundary values and guess of test/test_ex_min_time_climb.py. After Bryson, Desai & Hoffman (1969)"
   tags: [minimum-time, aircraft, tables]
   references:
-    - {quantity: objective, value: 321.0, tolerance: 0.02, relative: true, setting: "dymos, this model, on coarse fixed grids (Gauss-Lobatto 12 x 3, Radau 15 x 3, Birkhoff 30 nodes; IPOPT or SLSQP); its tests accept 321.0 within 2 %, since 2018 'an externally verified solution' within 1 %", source: "dymos dymos/examples/min_time_climb/test/test_ex_min_time_climb.py"}
+    - {quantity: objective, value: 321.0, tolerance: 0.02, relative: true, setting: "dymos, this model, on coarse fixed grids (Gauss-Lobatto 12 x 3, Radau 15 x 3, Birkhoff 30 nodes; IPOPT or SLSQP); its tests accept 321.0 within 2 % (its first versions: 'an externally verified solution', within 1 %)", source: "dymos dymos/examples/min_time_climb/test/test_ex_min_time_climb.py"}
   notes: >-
-    costate: 324.631 s (mesh tolerance 1e-6, verified), from the straight-line guess in h and v the
-    spec gives (v to dymos's guess of 283.159 m/s at tf), with no guess or scale factors written.
+    costate: 324.631 s (mesh tolerance 1e-6, verified), from straight lines in h and v (v to
+    283.159 m/s at tf, dymos's own guess; with that and tf's guess of 350 s left out it converges to
+    the same value, more slowly), with no scale factors written.
     The model is dymos's, checked against dymos 1.15.1's MinTimeClimbODE itself at 395 random
     points inside the flight envelope (Mach <= 1.8): the derivatives agree to 1e-4 (relative), the
     difference being the atmosphere's tabulation of dymos's Akima interpolant (5e-5 in temperature,
     2e-5 in density).  Above Mach 1.8 dymos extrapolates its thrust spline, this spec clamps it; the
     path constraint keeps the solution inside.  dymos's 321.0 s is NOT reproduced to 0.3 %:
-    costate's value is 1.13 % above it, and dymos itself on this model gets more, not 321.0:
-    dymos 1.15.1 with its test's settings (SLSQP, OpenMDAO 3.45.1) gives DYMOS_RUNS.
-    321.0 s is what dymos's tests assert within 2 %; it dates from the first version of the
-    example (2018), whose model differed: geopotential altitude taken as geodetic (no h_def) and
+    costate's value is 1.13 % above it, and so is dymos's own on this model: dymos 1.15.1
+    (OpenMDAO 3.45.1) with its test's set-up (bounds, refs, guess) and SciPy's SLSQP for its IPOPT gives 325.09 s on its test's Radau
+    15 x 3 grid, 325.78 s on Gauss-Lobatto 12 x 3, and 324.636 s on Radau 30 x 3, 0.002 % from
+    costate's converged value.
+    321.0 s is what dymos's tests assert within 2 %; it dates from the example's first versions,
+    whose files differed at least in two ways: the altitude fed to the atmosphere table as it is (no h_def, no
+    geodetic-to-geopotential conversion) and
     OpenMDAO 2's first MetaModelStructured 'cubic' (SciPy's make_interp_spline, not-a-knot) for the thrust table.  That older model
     converges here to 322.80 s (323.45 s with only the first change, 323.98 s with only the
-    second), 0.56 % above 321.0, so the rest of the gap was dymos's own discretisation then.
+    second), 0.56 % above 321.0; the rest of the gap is not explained by anything found here (dymos's coarse
+    grids today land above the converged value, not below).
     GPOPS-II's 324.9 s, for a different model (spherical Earth, Bryson's tables, see
     min-time-to-climb), is 0.08 % from this model's 324.63 s.
