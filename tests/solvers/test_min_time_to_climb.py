@@ -56,3 +56,27 @@ def test_min_time_to_climb_dymos_model_through_the_cli(solve_cli):
     assert ph.states["v"][-1] == pytest.approx(295.0719, abs=1e-3)  # Mach 1 at 20 km (dymos: 295.0719)
     alpha = np.array(ph.controls["alpha"])
     assert np.all(np.abs(alpha) <= np.deg2rad(8) + 1e-9)
+
+
+def test_min_time_to_climb_dymos_tables_are_dymos_interpolants():
+    """The dymos climb's tables hold dymos's numbers verbatim at dymos's own breakpoints and, between
+    them, dymos's interpolants of those numbers: OpenMDAO's natural cubic spline in each axis for the
+    thrust (which the not-a-knot spline of method cubic through the halved grid reproduces exactly),
+    SciPy's Akima for the atmosphere (as atmos_1976.py builds it)."""
+    from scipy.interpolate import Akima1DInterpolator, CubicSpline
+
+    spec = library.get("min-time-to-climb-dymos")
+    t = spec.tables["thrust"]
+    M, h = (np.array(a.breakpoints, float) for a in t.axes)
+    V = np.array(t.values, float)
+    raw = V[::2, ::2]  # dymos's 10 x 10 (Mach 0..1.8 by 0.2, h 0..70,000 ft)
+    assert raw.shape == (10, 10) and h[::2].tolist() == [0, 5e3, 10e3, 15e3, 20e3, 25e3, 30e3, 40e3, 50e3, 70e3]
+    natural = CubicSpline(h[::2], CubicSpline(M[::2], raw, axis=0, bc_type="natural")(M), axis=1,
+                          bc_type="natural")(h)
+    assert np.max(np.abs(natural - V)) < 1e-5  # lbf; the table keeps 6 decimals
+    for name in ("T_atm", "rho_atm"):
+        a = spec.tables[name]
+        z, y = np.array(a.axes[0].breakpoints, float), np.array(a.values, float)
+        own = z % 1000 == 0  # dymos's 112 points: every 1000 ft to 100,000 ft, then every 5000 ft
+        assert own.sum() == 112 and z[0] == -1000 and z[-1] == 150_000
+        assert np.allclose(Akima1DInterpolator(z[own], y[own])(z), y, rtol=1e-9, atol=0)
