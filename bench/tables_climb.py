@@ -52,7 +52,8 @@ def costate_refined(problem: str = PROBLEM) -> dict:
     t0 = time.perf_counter()
     sol = solve(spec)
     wall = time.perf_counter() - t0
-    return {"problem": problem, "tool": "costate, refined to 1e-6", "wall": wall, "tf": sol.objective, "status": sol.status,
+    return {"problem": problem, "tool": "costate, refined to 1e-6", "wall": wall, "tf": sol.objective,
+            "status": sol.status,
             "points": sum(sum(p.mesh.points) for p in sol.phases), "meshes": len(sol.mesh_history),
             "iterations": sum(m.nlp_iterations for m in sol.mesh_history),
             "error": sol.verification.max_relative_error}
@@ -65,7 +66,8 @@ def costate_fixed(problem: str = PROBLEM) -> dict:
     sol = solve(spec, options={"mesh": {"initial_intervals": K, "initial_points": N_POINTS, "max_iterations": 0,
                                         "estimate": False}})
     wall = time.perf_counter() - t0
-    return {"problem": problem, "tool": f"costate, fixed grid ({K} x {N_POINTS})", "wall": wall, "tf": sol.objective, "status": sol.status,
+    return {"problem": problem, "tool": f"costate, fixed grid ({K} x {N_POINTS})", "wall": wall,
+            "tf": sol.objective, "status": sol.status,
             "points": sum(sum(p.mesh.points) for p in sol.phases), "meshes": 1,
             "iterations": sum(m.nlp_iterations for m in sol.mesh_history), "error": None}
 
