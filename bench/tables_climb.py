@@ -212,8 +212,8 @@ def table(rows: list[dict]) -> str:
            "max relative error |", "|" + "---|" * 9]
     for r in rows:
         err = f"{r['error']:.1e}" if r["error"] is not None else "-"
-        out.append(f"| `{r['problem']}` | {r['tool']} | {r['wall']:.2f} | {r['tf']:.3f} | {r['status']} | {r['points']} | "
-                   f"{r['meshes']} | {r['iterations']} | {err} |")
+        out.append(f"| `{r['problem']}` | {r['tool']} | {r['wall']:.2f} | {r['tf']:.3f} | {r['status']} | "
+                   f"{r['points']} | {r['meshes']} | {r['iterations']} | {err} |")
     return "\n".join(out)
 
 
