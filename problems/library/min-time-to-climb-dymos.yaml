@@ -1,6 +1,7 @@
 # Minimum time to climb of a supersonic interceptor (Bryson's F-4) as dymos's min_time_climb example
 # has it: flat Earth, dymos's tanh fits of the aerodynamics, its J79 thrust table, its 1976 standard
-# atmosphere, its bounds, boundary values, mass and Isp.  dymos's published value: 321.0 s.
+# atmosphere, its bounds, boundary values, mass and Isp.  dymos's published value: 321.0 s (its tests: within 2 %;
+# not this model's optimum, 324.63 s: see the notes).
 # The tables below are generated from dymos's files (see each table's source); the recipe:
 # T_atm and rho_atm = scipy.interpolate.Akima1DInterpolator(USatm1976Data.alt, .T / .rho) at the
 # breakpoints; thrust = the natural cubic spline of THR_DATA in each axis (OpenMDAO's 'cubic') at
