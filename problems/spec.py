@@ -44,9 +44,10 @@ Boundary = Union[Value, Range]
 class Parameter(_Strict):
     """A problem parameter: fixed during a solve, changed by users or sweeps."""
 
-    default: Value
+    default: Value = Field(description="Its value when a job gives none.", examples=[2.0])
     description: str = ""
-    unit: str = ""
+    unit: str = Field("", description="Its unit (checked against the expressions it appears in).",
+                      examples=["m"])
     lower: float | None = Field(None, description="Smallest admissible value, if any.")
     upper: float | None = Field(None, description="Largest admissible value, if any.")
     choices: list[float] | None = Field(None, description="Admissible values, if only a few make sense.")
@@ -64,8 +65,11 @@ class StaticParameter(_Strict):
 
 
 class State(_Strict):
-    lower: Value | None = None
-    upper: Value | None = None
+    """A state of the phase: its bounds, its boundary values and its scale."""
+
+    lower: Value | None = Field(None, description="Lower bound over the whole phase (a number or a constant "
+                                                  "expression).", examples=[0, "-deg(10)"])
+    upper: Value | None = Field(None, description="Upper bound over the whole phase.", examples=[100])
     initial: Boundary | None = Field(None, description="Value at t0: fixed, or a range; omitted means free.")
     final: Boundary | None = Field(None, description="Value at tf: fixed, or a range; omitted means free.")
     scale: float | None = Field(None, gt=0, description="Typical magnitude; default from bounds and guess.")
@@ -75,8 +79,11 @@ class State(_Strict):
 
 
 class Control(_Strict):
-    lower: Value | None = None
-    upper: Value | None = None
+    """A control of the phase: continuous between its bounds, or discrete (``values``)."""
+
+    lower: Value | None = Field(None, description="Lower bound (a number or a constant expression).",
+                                examples=[0])
+    upper: Value | None = Field(None, description="Upper bound.", examples=["pi"])
     values: list[Value] | None = Field(
         None, description="Discrete control: the finite set of admissible values.")
     min_dwell: float | None = Field(
@@ -95,7 +102,9 @@ class Control(_Strict):
 
 
 class PathConstraint(_Strict):
-    expr: str
+    """A constraint on an expression at every node of the phase: bounds, or ``equals``."""
+
+    expr: str = Field(description="An expression of the phase's names.", examples=["x^2 + y^2"])
     lower: Value | None = None
     upper: Value | None = None
     equals: Value | None = None
@@ -105,7 +114,9 @@ class PathConstraint(_Strict):
 
 
 class Integral(_Strict):
-    expr: str
+    """An integral over the phase: ``{"expr": "u^2"}``, or the integrand alone (``"u^2"``)."""
+
+    expr: str = Field(description="The integrand, an expression of the phase's names.", examples=["0.5*u^2"])
     description: str = ""
 
     @model_validator(mode="before")
@@ -113,10 +124,20 @@ class Integral(_Strict):
     def _from_text(cls, data: Any) -> Any:
         return {"expr": data} if isinstance(data, str) else data
 
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core_schema: Any, handler: Any) -> dict[str, Any]:
+        # The JSON Schema says what _from_text accepts too: the integrand alone.
+        schema = handler.resolve_ref_schema(handler(core_schema))
+        return {"anyOf": [{"type": "string", "description": "The integrand alone."}, dict(schema)],
+                "title": "Integral", "description": schema.get("description", "")}
+
 
 class TimeDomain(_Strict):
-    t0: Boundary = 0.0
-    tf: Boundary
+    """The phase's initial and final times: each fixed, or free within a range."""
+
+    t0: Boundary = Field(0.0, description="Initial time: a value, or {lower, upper, guess} when free.")
+    tf: Boundary = Field(description="Final time: a value, or {lower, upper, guess} when free.",
+                         examples=[{"lower": 0.01, "upper": 20, "guess": 1.0}, 10])
 
 
 class Mesh(_Strict):
@@ -144,17 +165,27 @@ class Model(_Strict):
 
 
 class Phase(_Strict):
-    name: str = Field(pattern=IDENTIFIER)
+    """A stretch of the trajectory with its own states, controls, dynamics and constraints."""
+
+    name: str = Field(pattern=IDENTIFIER, description="The phase's name (expressions of events and "
+                                                      "outputs write PHASE.x(tf), PHASE.tf).",
+                      examples=["descent"])
     description: str = ""
     model: str | None = Field(None, description="Name of a shared model in the spec's 'models'.")
     time: TimeDomain
-    states: dict[str, State] = Field(min_length=1)
-    controls: dict[str, Control] = {}
+    states: dict[str, State] = Field(min_length=1, description="State name -> its bounds and boundary values.",
+                                     examples=[{"x": {"initial": 0, "final": 2, "lower": 0, "upper": 100,
+                                                      "unit": "m"}}])
+    controls: dict[str, Control] = Field({}, description="Control name -> its bounds.",
+                                         examples=[{"theta": {"lower": 0, "upper": "pi", "guess": 1.0}}])
     expressions: dict[str, str] = Field(
         {}, description="Named intermediate expressions; each may use those before it.")
-    dynamics: dict[str, str] = {}
-    path: dict[str, PathConstraint] = {}
-    integrals: dict[str, Integral] = {}
+    dynamics: dict[str, str] = Field({}, description="State name -> its time derivative, an expression of "
+                                                     "the phase's names (every state needs one, here or in "
+                                                     "its model).", examples=[{"x": "v*sin(theta)"}])
+    path: dict[str, PathConstraint] = Field({}, description="Named constraints at every node.")
+    integrals: dict[str, Integral] = Field({}, description="Named integrals over the phase (usable in the "
+                                                          "objective and events as PHASE.NAME).")
     mesh: Mesh | None = None
     guess: Guess | None = None
 
@@ -162,7 +193,7 @@ class Phase(_Strict):
 class Event(_Strict):
     """A constraint over endpoint values: ``p1.x(tf)``, ``p2.tf``, integrals, statics."""
 
-    expr: str
+    expr: str = Field(description="An expression of endpoint values.", examples=["climb.h(tf) - cruise.h(t0)"])
     lower: Value | None = None
     upper: Value | None = None
     equals: Value | None = None
@@ -180,7 +211,10 @@ class Link(_Strict):
 
 
 class Objective(_Strict):
-    minimize: str | None = None
+    """What to optimise: exactly one of ``minimize`` or ``maximize``."""
+
+    minimize: str | None = Field(None, description="An expression of endpoint values, integrals and statics.",
+                                 examples=["tf", "p2.x(tf)", "burn.fuel"])
     maximize: str | None = None
     scale: float | None = Field(None, gt=0, description="Typical magnitude of the objective.")
 
@@ -266,23 +300,46 @@ class Table(_Strict):
         None, description="CLI only: a CSV file beside the spec holding the breakpoints and values.")
 
 
+_EXAMPLE = {
+    "spec_version": 1, "name": "brachistochrone", "constants": {"g": 9.81},
+    "parameters": {"xf": {"default": 2.0, "unit": "m", "lower": 0.01}},
+    "phases": [{"name": "descent", "time": {"t0": 0, "tf": {"lower": 0.01, "upper": 20, "guess": 1.0}},
+                "states": {"x": {"initial": 0, "final": "xf", "lower": 0, "upper": 100},
+                           "y": {"initial": 0, "final": 2, "lower": 0, "upper": 100},
+                           "v": {"initial": 0, "lower": 0, "upper": 100}},
+                "controls": {"theta": {"lower": 0, "upper": "pi", "guess": 1.0}},
+                "dynamics": {"x": "v*sin(theta)", "y": "v*cos(theta)", "v": "g*cos(theta)"}}],
+    "objective": {"minimize": "tf"}}
+
+
 class Spec(_Strict):
-    spec_version: Literal[1] = SPEC_VERSION
-    name: str = Field(pattern=r"^[a-z0-9][a-z0-9_-]{0,63}$")
-    constants: dict[str, float] = {}
-    parameters: dict[str, Parameter] = {}
-    static_parameters: dict[str, StaticParameter] = {}
+    """An optimal control problem: phases (states, controls, dynamics, constraints), events,
+    links and an objective; constants, parameters and tables they use; solver options.  This
+    schema checks the shape; the service (and ``costate validate``) check the meaning too, every
+    problem with its path (see docs/SPEC.md)."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [_EXAMPLE]})
+
+    spec_version: Literal[1] = Field(SPEC_VERSION, description="The spec format's version.")
+    name: str = Field(pattern=r"^[a-z0-9][a-z0-9_-]{0,63}$", description="The problem's name.",
+                      examples=["brachistochrone"])
+    constants: dict[str, float] = Field({}, description="Named numbers used in expressions.",
+                                        examples=[{"g": 9.81}])
+    parameters: dict[str, Parameter] = Field({}, description="Named values a job or a sweep may set "
+                                                             "(`parameters` of POST /jobs).")
+    static_parameters: dict[str, StaticParameter] = Field({}, description="Decision variables constant in "
+                                                                          "time, optimised with the trajectory.")
     tables: dict[str, Table] = Field({}, description="Tabulated data, called by name in expressions.")
     expressions: dict[str, str] = Field(
         {}, description="Named expressions of constants, parameters and static parameters.")
-    models: dict[str, Model] = {}
-    phases: list[Phase] = Field(min_length=1, max_length=100)
-    links: list[Link] = []
-    events: dict[str, Event] = {}
+    models: dict[str, Model] = Field({}, description="Equations shared by phases (a phase's `model`).")
+    phases: list[Phase] = Field(min_length=1, max_length=100, description="The phases, in time order.")
+    links: list[Link] = Field([], description="Continuity of time and states between phases.")
+    events: dict[str, Event] = Field({}, description="Named constraints over endpoint values.")
     objective: Objective
-    view: View | None = None
-    options: Options = Options()
-    metadata: Metadata = Metadata()
+    view: View | None = Field(None, description="Hints for the 3D viewer.")
+    options: Options = Field(Options(), description="Solver options (a job's `options` go on top).")
+    metadata: Metadata = Field(Metadata(), description="Title, source, tags and published reference values.")
 
     @field_validator("constants")
     @classmethod

@@ -7,6 +7,26 @@ from __future__ import annotations
 
 from typing import Any, Iterable
 
+#: The one scheme of every error's ``type`` (RFC 9457): ``urn:costate:error:SLUG``.
+URN = "urn:costate:error:"
+
+
+def error_type(slug: str) -> str:
+    return URN + slug
+
+
+#: The slug of an HTTP error that no :class:`ServiceError` raised (an unknown route, a method the
+#: route does not take, a body that does not parse): by status, so that every error has a type of
+#: the one scheme and none is ``about:blank``.
+STATUS_SLUGS = {400: "bad-request", 401: "unauthorized", 403: "forbidden", 404: "not-found",
+                405: "method-not-allowed", 406: "not-acceptable", 409: "conflict", 413: "too-large",
+                415: "media-type", 422: "invalid-request", 429: "rate-limited", 500: "internal",
+                502: "unavailable", 503: "unavailable", 507: "insufficient-storage"}
+
+
+def status_type(status: int) -> str:
+    return error_type(STATUS_SLUGS.get(status, "bad-request" if status < 500 else "internal"))
+
 
 class ServiceError(Exception):
     status = 400
@@ -29,7 +49,7 @@ class ServiceError(Exception):
 
     @property
     def type(self) -> str:
-        return f"urn:costate:error:{self.slug}"
+        return error_type(self.slug)
 
     def body(self, instance: str | None = None) -> dict[str, Any]:
         out: dict[str, Any] = {"type": self.type, "title": self.title, "status": self.status, "detail": self.detail}
@@ -46,6 +66,16 @@ class InvalidRequest(ServiceError):
 
 class InvalidSpec(InvalidRequest):
     slug, title = "invalid-spec", "Invalid spec"
+
+
+class MalformedBody(ServiceError):
+    """The body does not parse as its media type says (broken JSON or YAML)."""
+
+    status, slug, title = 400, "malformed-body", "Malformed body"
+
+
+class UnsupportedMediaType(ServiceError):
+    status, slug, title = 415, "media-type", "Unsupported Media Type"
 
 
 class NotFound(ServiceError):

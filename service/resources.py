@@ -20,7 +20,7 @@ def links(job_id: str) -> dict[str, str]:
     return {"self": base, "spec": f"{base}/spec", "solution": f"{base}/solution",
             "live_solution": f"{base}/solution?partial=true",
             "events": f"{base}/events", "log": f"{base}/log", "cancel": f"{base}/cancel",
-            "viewer": f"{base}/viewer/"}
+            "viewer": f"{base}/viewer/", "delete": base}
 
 
 def resource(job: Mapping[str, Any]) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""A solution document in the forms the API serves: CSV tables, dense samples at requested
+"""A solution document in the forms the API serves: a CSV table, dense samples at requested
 times (as JSON or CSV).  No HTTP framework in here."""
 
 from __future__ import annotations
@@ -92,13 +92,20 @@ def cell(v: Any) -> str:
 ROWS_PER_CHUNK = 500
 
 
-def solution_csv(document: str, phase: str | None = None) -> str:
-    """One table per phase (time, states, controls, costates), separated by a blank line;
-    each table is preceded by a ``# phase: NAME`` line."""
-    return "".join(solution_csv_chunks(document, phase))
+#: ``layout`` of :func:`solution_csv`: one tidy table (the default), or a table per phase.
+LAYOUTS = ("table", "blocks")
 
 
-def solution_csv_chunks(document: str, phase: str | None = None) -> Iterator[str]:
+def solution_csv(document: str, phase: str | None = None, layout: str = "table") -> str:
+    """The solution's nodes as CSV: by default one tidy table (``phase``, ``time``, then every
+    state, control and costate ``lambda_NAME`` of any phase; one header, one row per node, a cell
+    empty where its phase has no such column), which a spreadsheet or ``pandas.read_csv`` reads as
+    it is.  ``layout="blocks"``: one table per phase, each after a ``# phase: NAME`` line,
+    separated by a blank line (the older form)."""
+    return "".join(solution_csv_chunks(document, phase, layout))
+
+
+def solution_csv_chunks(document: str, phase: str | None = None, layout: str = "table") -> Iterator[str]:
     """:func:`solution_csv` a few hundred rows at a time (for a streamed response).  An unknown
     phase raises before the first chunk."""
     doc = json.loads(document)
@@ -106,26 +113,55 @@ def solution_csv_chunks(document: str, phase: str | None = None) -> Iterator[str
     if phase is not None and not phases:
         raise InvalidRequest(f"the solution has no phase '{phase}'",
                              errors=[{"path": "query.phase", "message": f"no phase '{phase}'"}])
+    if layout not in LAYOUTS:
+        raise InvalidRequest(f"layout is one of {', '.join(LAYOUTS)}",
+                             errors=[{"path": "query.layout", "message": f"one of {', '.join(LAYOUTS)}"}])
+    return _blocks(phases) if layout == "blocks" else _table(phases)
 
-    def chunks() -> Iterator[str]:
-        out = io.StringIO()
-        w = csv.writer(out, lineterminator="\n")
-        for k, ph in enumerate(phases):
-            if k:
-                out.write("\n")
-            out.write(f"# phase: {ph.get('name')}\n")
-            cols: list[tuple[str, list[Any]]] = [("time", ph.get("time", []))]
-            n = len(ph.get("time", []))
-            for group, prefix in (("states", ""), ("controls", ""), ("costates", "lambda_")):
-                for name, values in (ph.get(group) or {}).items():
-                    cols.append((f"{prefix}{name}", values))
-            w.writerow([c for c, _ in cols])
-            for i in range(n):
-                w.writerow([cell(vals[i]) if i < len(vals) else "" for _, vals in cols])
-                if i % ROWS_PER_CHUNK == ROWS_PER_CHUNK - 1:
-                    yield _take(out)
-        yield _take(out)
-    return chunks()
+
+def _columns(ph: Mapping[str, Any]) -> list[tuple[str, list[Any]]]:
+    """A phase's columns after ``time``: its states, controls and costates (``lambda_NAME``)."""
+    cols: list[tuple[str, list[Any]]] = []
+    for group, prefix in (("states", ""), ("controls", ""), ("costates", "lambda_")):
+        for name, values in (ph.get(group) or {}).items():
+            cols.append((f"{prefix}{name}", values))
+    return cols
+
+
+def _table(phases: list[Mapping[str, Any]]) -> Iterator[str]:
+    names: list[str] = []
+    for ph in phases:
+        names += [c for c, _ in _columns(ph) if c not in names]
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(["phase", "time", *names])
+    rows = 0
+    for ph in phases:
+        time = ph.get("time", [])
+        cols = dict(_columns(ph))
+        for i in range(len(time)):
+            w.writerow([ph.get("name"), cell(time[i]),
+                        *(cell(cols[c][i]) if c in cols and i < len(cols[c]) else "" for c in names)])
+            rows += 1
+            if rows % ROWS_PER_CHUNK == 0:
+                yield _take(out)
+    yield _take(out)
+
+
+def _blocks(phases: list[Mapping[str, Any]]) -> Iterator[str]:
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    for k, ph in enumerate(phases):
+        if k:
+            out.write("\n")
+        out.write(f"# phase: {ph.get('name')}\n")
+        cols: list[tuple[str, list[Any]]] = [("time", ph.get("time", [])), *_columns(ph)]
+        w.writerow([c for c, _ in cols])
+        for i in range(len(ph.get("time", []))):
+            w.writerow([cell(vals[i]) if i < len(vals) else "" for _, vals in cols])
+            if i % ROWS_PER_CHUNK == ROWS_PER_CHUNK - 1:
+                yield _take(out)
+    yield _take(out)
 
 
 def samples_csv(s: Mapping[str, Any]) -> str:

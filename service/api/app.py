@@ -17,7 +17,7 @@ import time
 from contextlib import asynccontextmanager
 from http import HTTPStatus
 from importlib.metadata import version
-from typing import Any, Iterable
+from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request, Response
 from fastapi.exceptions import RequestValidationError
@@ -28,42 +28,35 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from problems import Solution
-from problems.issues import format_path
 
 from .. import __doc__ as package_doc
 from ..checks import Checks, ClientGone
-from ..errors import ServiceError
+from ..errors import MalformedBody, ServiceError
 from ..settings import Settings
 from ..store import Store
 from ..workers.executor import Executor
 from ..workers.factory import make_executor
 from .deps import RateLimiter, Runtime
 from .guard import RequestGuard
+from .media import YamlBodies
 from .sse import Watches
-from .responses import error_response, problem_response
-from .routes import jobs, sweeps, system, viewer
+from .responses import error_response, problem_response, validation_items
+from .routes import jobs, specs, sweeps, system, viewer
 from .routes import problems as library
 from .schemas import Problem, Samples
+from .spec_schema import add_to_openapi
 
 log = logging.getLogger("costate.api")
 
-ROUTERS: list[APIRouter] = [system.router, library.router, jobs.router, sweeps.router, viewer.router]
+ROUTERS: list[APIRouter] = [system.router, library.router, specs.router, jobs.router, sweeps.router, viewer.router]
 
 TAGS = [
     {"name": "jobs", "description": "Submit, watch, fetch and cancel solves."},
     {"name": "sweeps", "description": "Families of solves over a grid of parameter values, by continuation."},
     {"name": "problems", "description": "The reference library."},
+    {"name": "specs", "description": "The spec's JSON Schema; checking a request or a spec without solving it."},
     {"name": "service", "description": "Liveness, readiness and metrics."},
 ]
-
-
-def _location(loc: Iterable[Any]) -> str:
-    parts = list(loc)
-    if parts and parts[0] == "body":
-        return format_path(parts[1:]) or "body"
-    if parts and parts[0] in ("query", "header", "path", "cookie"):
-        return f"{parts[0]}.{format_path(parts[1:])}" if len(parts) > 1 else str(parts[0])
-    return format_path(parts)
 
 
 class DocsPolicy:
@@ -179,6 +172,7 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
         "With API keys configured, send `Authorization: Bearer KEY` or `X-API-Key: KEY`; a tenant sees only "
         "its own jobs.",
     )
+    app.add_middleware(YamlBodies)  # inside BodyLimit: a YAML body is bounded before it is parsed
     app.add_middleware(BodyLimit, limit=settings.max_request_bytes)
     app.add_middleware(DocsPolicy)
     # Outermost: a request from a foreign Host or Origin is refused before anything reads it.
@@ -255,14 +249,12 @@ def _exception_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, err: RequestValidationError):
-        items = []
         for e in err.errors():
             if e.get("type") == "json_invalid":
-                return problem_response(400, "Bad Request", f"the body is not valid JSON: {e.get('ctx', {}).get('error', '')}".rstrip(": "))
-            msg = "unknown field" if e.get("type") == "extra_forbidden" else str(e.get("msg", "invalid"))
-            if msg.startswith("Value error, "):
-                msg = msg[len("Value error, "):]
-            items.append({"path": _location(e.get("loc", ())), "message": msg})
+                why = str(e.get("ctx", {}).get("error", "")) or "it does not parse"
+                return error_response(MalformedBody(f"the body is not valid JSON: {why}",
+                                                    errors=[{"path": "body", "message": why}]))
+        items = validation_items(err.errors())
         n = len(items)
         return problem_response(422, "Invalid request", f"the request has {n} problem{'s' if n != 1 else ''}",
                                 type_="urn:costate:error:invalid-request", errors=items)
@@ -275,7 +267,8 @@ def _exception_handlers(app: FastAPI) -> None:
             title = "Error"
         detail = err.detail if isinstance(err.detail, str) else title
         if err.status_code == 400 and "parsing the body" in detail:
-            detail = "the body is not valid JSON"
+            return error_response(MalformedBody("the body is not valid JSON", errors=[
+                {"path": "body", "message": "it does not parse"}]))
         return problem_response(err.status_code, title, detail, headers=getattr(err, "headers", None))
 
     @app.exception_handler(OperationalError)
@@ -300,6 +293,7 @@ def _openapi(app: FastAPI) -> None:
         schema = get_openapi(title=app.title, version=app.version, description=app.description,
                              routes=app.routes, tags=app.openapi_tags)
         comps = schema.setdefault("components", {}).setdefault("schemas", {})
+        add_to_openapi(comps)  # Spec: what JobRequest.spec, SweepRequest.spec and ProblemDetail.spec name
         for model in (Problem, Solution, Samples):
             sub_schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
             for name, sub in sub_schema.pop("$defs", {}).items():

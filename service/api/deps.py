@@ -229,13 +229,13 @@ def rate_limit(rt: Runtime, who: str) -> None:
 
 # --------------------------------------------------------------- documented errors
 _DESCRIPTIONS = {
-    400: "The request is malformed (not valid JSON, or not valid HTTP).",
+    400: "The request is malformed (a body that is not valid JSON or YAML, or not valid HTTP).",
     401: "No API key, or an unknown one (only when the service runs with keys).",
     403: "The key is a tenant's and this route needs an admin key; or a POST from another site's Origin.",
     404: "No such resource (another tenant's job is not found either).",
     409: "The job is not in a state that allows this.",
     413: "The body or the spec is larger than the service accepts.",
-    415: "The body is not JSON (a POST, PUT or DELETE takes application/json or no body).",
+    415: "The body is neither JSON nor, where a spec is sent (POST /jobs, /sweeps, /validate), YAML.",
     422: "The request is invalid; `errors` lists every problem with its JSON path.",
     429: "Too many submissions, or too many unknown keys from this address; see Retry-After.",
     500: "An unexpected error in the service.",
@@ -244,7 +244,9 @@ _DESCRIPTIONS = {
 }
 
 _EXAMPLES: dict[int, dict[str, Any]] = {
-    400: {"type": "about:blank", "title": "Bad Request", "status": 400, "detail": "the body is not valid JSON"},
+    400: {"type": "urn:costate:error:malformed-body", "title": "Malformed body", "status": 400,
+          "detail": "the body is not valid JSON: expected ',' or '}' at line 1, column 12",
+          "errors": [{"path": "body", "message": "expected ',' or '}' at line 1, column 12"}]},
     401: {"type": "urn:costate:error:unauthorized", "title": "Unauthorized", "status": 401,
           "detail": "unknown API key"},
     403: {"type": "urn:costate:error:forbidden", "title": "Forbidden", "status": 403,
@@ -256,7 +258,7 @@ _EXAMPLES: dict[int, dict[str, Any]] = {
     413: {"type": "urn:costate:error:too-large", "title": "Content too large", "status": 413,
           "detail": "the body has more than 4000000 bytes"},
     415: {"type": "urn:costate:error:media-type", "title": "Unsupported Media Type", "status": 415,
-          "detail": "the body is 'application/x-www-form-urlencoded'; send application/json"},
+          "detail": "the body is 'application/x-www-form-urlencoded'; send application/json or application/yaml"},
     422: {"type": "urn:costate:error:invalid-spec", "title": "Invalid spec", "status": 422,
           "detail": "the request has 2 problems",
           "errors": [{"path": "spec.phases[0].dynamics.v", "message": "unknown name 'gg' (did you mean 'g'?)"},

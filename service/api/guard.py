@@ -6,7 +6,7 @@
   service binds loopback, and to any name otherwise (then API keys guard it).
 * **State-changing requests** (POST, PUT, PATCH, DELETE) are refused when they carry an ``Origin`` that is
   not the service's own (nor one of ``allowed_origins``): 403; and when they carry a body that is not
-  JSON: 415.  A cross-site HTML form can send only form data or text, with its page's Origin, and
+  JSON (nor, where a spec is sent, YAML: :mod:`service.api.media`): 415.  A cross-site HTML form can send only form data or text, with its page's Origin, and
   ``fetch`` from another page sends that Origin too; the CLI and the Python client send JSON and no
   Origin, and the job list at ``/`` is same-origin.
 """
@@ -17,6 +17,7 @@ from urllib.parse import urlsplit
 
 from starlette.types import ASGIApp, Receive, Scope, Send
 
+from .media import accepted, accepted_types, media_type
 from .responses import problem_response
 
 STATE_CHANGING = {"POST", "PUT", "PATCH", "DELETE"}
@@ -61,10 +62,11 @@ class RequestGuard:
                                            "is refused: another site may not change anything here "
                                            "(allowed_origins)", type_="urn:costate:error:cross-origin")
             else:
-                kind = headers.get("content-type", "").split(";")[0].strip().lower()
-                if kind and kind != "application/json" and not kind.endswith("+json"):
+                kind = media_type(headers.get("content-type", ""))
+                if not accepted(scope["path"], kind):
                     refusal = problem_response(415, "Unsupported Media Type", f"the body is '{kind[:100]}'; "
-                                               "send application/json", type_="urn:costate:error:media-type")
+                                               f"send {accepted_types(scope['path'])}",
+                                               type_="urn:costate:error:media-type")
         if refusal is None:
             await self.app(scope, receive, send)
         elif scope["type"] == "websocket":

@@ -3,15 +3,34 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictFloat, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, WithJsonSchema, model_validator
 
 from problems.closed_loop import Case
 
 from ..status import JobStatus
 
 PROBLEM_NAME = r"^[a-z0-9][a-z0-9_-]{0,63}$"
+
+#: A spec in a request: a mapping at runtime (problems.validate checks it and names every problem's
+#: path and an expression's column, which pydantic's own 422 would not), the spec's JSON Schema
+#: (GET /schema/spec.json, components/schemas/Spec) in the OpenAPI document.
+SpecDocument = Annotated[dict[str, Any], WithJsonSchema({"allOf": [{"$ref": "#/components/schemas/Spec"}]})]
+
+
+class ValidationReport(BaseModel):
+    """POST /validate's answer: every problem of the request, each with its path; nothing solved."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"valid": False, "problem": "my-problem", "issues": [
+            {"path": "spec.phases[0].dynamics.v", "message": "unknown name 'gg' (did you mean 'g'?)"}]},
+        {"valid": True, "problem": "brachistochrone", "issues": []}]})
+
+    valid: bool
+    problem: str | None = Field(None, description="The problem's name, when it could be read.")
+    issues: list[ErrorItem] = Field(description="Every problem found (as POST /jobs would refuse it with 422), "
+                                                "each with its JSON path into the request.")
 
 
 class ErrorItem(BaseModel):
@@ -29,7 +48,9 @@ class Problem(BaseModel):
         "detail": "the spec has 1 problem",
         "errors": [{"path": "spec.phases[0].dynamics.v", "message": "unknown name 'gg' (did you mean 'g'?)"}]}]})
 
-    type: str = Field("about:blank", description="A URI naming the kind of error.")
+    type: str = Field(description="A URN naming the kind of error, always `urn:costate:error:SLUG` "
+                                  "(invalid-spec, invalid-request, malformed-body, media-type, not-found, ...).",
+                      examples=["urn:costate:error:invalid-spec"])
     title: str
     status: int
     detail: str | None = None
@@ -47,7 +68,8 @@ class JobRequest(BaseModel):
     ]})
 
     problem: str | None = Field(None, pattern=PROBLEM_NAME, description="A name from GET /problems.")
-    spec: dict[str, Any] | None = Field(None, description="A full problem spec (see docs/SPEC.md).")
+    spec: SpecDocument | None = Field(None, description="A full problem spec (see docs/SPEC.md; its JSON Schema "
+                                                        "is GET /schema/spec.json).")
     case: str | None = Field(None, pattern=PROBLEM_NAME, description=(
         "A closed-loop case from GET /closed-loop-cases: its problem, parameters, options and closed_loop, "
         "with this request's on top (closed_loop merged key by key)."))
@@ -111,6 +133,22 @@ class JobError(BaseModel):
     errors: list[ErrorItem] | None = None
 
 
+class QueueStanding(BaseModel):
+    """Where a queued job stands, and an estimate of when it starts and ends (null without one)."""
+
+    position: int = Field(description="1: the next job a worker takes; the order is priority, then age, "
+                                      "over every tenant's jobs (the workers are shared).")
+    queued: int = Field(description="Jobs queued in all.")
+    running: int = Field(description="Jobs running now.")
+    workers: int = Field(description="The service's workers.")
+    estimated_start_seconds: float | None = Field(
+        description="About how long until it starts, from now: the runs to wait for, `workers` at a time, "
+                    "each taking the median of recent runs.")
+    estimated_finish_seconds: float | None = Field(
+        description="About how long until it ends: its start plus the median run of its problem.")
+    based_on: str = Field(description="What the estimate rests on, in words (or why there is none).")
+
+
 class JobLinks(BaseModel):
     self: str
     spec: str
@@ -120,6 +158,8 @@ class JobLinks(BaseModel):
     log: str
     cancel: str
     viewer: str
+    delete: str | None = Field(None, description="DELETE it (the job and all it stored; a running job is "
+                                                 "cancelled first).")
     sweep: str | None = Field(None, description="The sweep this job is a member of (GET /sweeps/{id}).")
 
 
@@ -160,6 +200,8 @@ class Job(BaseModel):
     progress: Progress
     result: JobResult | None
     error: JobError | None
+    queue: QueueStanding | None = Field(None, description="A queued job's place and estimate (GET /jobs/{id} "
+                                                          "only; null in listings and once it runs).")
     links: JobLinks
 
 
@@ -209,7 +251,7 @@ class ProblemSummary(BaseModel):
 
 
 class ProblemDetail(ProblemSummary):
-    spec: dict[str, Any] = Field(description="The problem's full spec, as JSON.")
+    spec: SpecDocument = Field(description="The problem's full spec, as JSON.")
 
 
 class ClosedLoopCase(Case):
@@ -246,7 +288,8 @@ class SweepRequest(BaseModel):
          "outputs": ["objective", "bunt.duration", "bunt.tf", "max(bunt.h)"]}]})
 
     problem: str | None = Field(None, pattern=PROBLEM_NAME, description="A name from GET /problems.")
-    spec: dict[str, Any] | None = Field(None, description="A full problem spec (see docs/SPEC.md).")
+    spec: SpecDocument | None = Field(None, description="A full problem spec (see docs/SPEC.md; its JSON Schema "
+                                                        "is GET /schema/spec.json).")
     parameters: dict[str, StrictFloat] = Field({}, description="Values of the parameters the grid does not set.")
     options: dict[str, Any] = Field({}, description="Solver options of every member (as for a job).")
     priority: int = Field(0, ge=-1000, le=1000)
@@ -263,6 +306,15 @@ class SweepRequest(BaseModel):
         if (self.problem is None) == (self.spec is None):
             raise ValueError("give exactly one of 'problem' (a library name) or 'spec'")
         return self
+
+
+class SweepLinks(BaseModel):
+    self: str
+    csv: str = Field(description="The summary table as CSV.")
+    events: str
+    cancel: str
+    unit: str = Field(description="The sweep's unit of work, a job.")
+    viewer: str
 
 
 class SweepItem(BaseModel):
@@ -284,7 +336,37 @@ class SweepItem(BaseModel):
     error: dict[str, Any] | None
     counts: dict[str, int] = Field(description="Members by state.")
     unit: str = Field(description="The job id of the sweep's unit of work.")
-    links: dict[str, str]
+    links: SweepLinks
+
+
+class SweepMember(BaseModel):
+    """One grid point of a sweep: a job of its own."""
+
+    index: int = Field(description="Its place in the grid (from 0).")
+    id: str = Field(description="Its job's id (GET /jobs/{id}, its solution, its viewer).")
+    status: JobStatus
+    parameters: dict[str, float | None] = Field(description="The swept parameters' values at this point.")
+    result: JobResult | None
+    error: JobError | None
+    links: JobLinks
+
+
+class SweepSummary(BaseModel):
+    """The summary table: one row per member (member, job, status, swept parameters, outputs)."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "columns": ["member", "job", "status", "W", "objective", "bunt.tf"],
+        "rows": [[0, "0f3c...", "succeeded", 0.0, 401234.5, 151.2]]}]})
+
+    columns: list[str]
+    rows: list[list[Any]] = Field(description="Values in the order of `columns`; null where a member has none.")
+
+
+class Sweep(SweepItem):
+    """A sweep with its members (and, from GET /sweeps/{id}, the summary table)."""
+
+    members: list[SweepMember]
+    summary: SweepSummary | None = Field(None, description="GET /sweeps/{id} only.")
 
 
 class SweepPage(BaseModel):

@@ -36,6 +36,7 @@ from ..errors import Conflict, NotFound
 from ..jsonsafe import dumps
 from ..status import CANCELLED, FAILED, QUEUED, RUNNING, STATUSES, SUCCEEDED, TERMINAL
 from .rows import SUMMARY, etag_of, job_dict, state_event
+from .queue import QueueStore
 from .retention import MEMBER_SPEC, RetentionStore
 from .sweeps import SweepStore
 from .tables import documents, events, jobs, log_chunks
@@ -79,7 +80,7 @@ class IdempotencyConflict(Exception):
         super().__init__(job["id"])
 
 
-class Store(SweepStore, RetentionStore):
+class Store(SweepStore, RetentionStore, QueueStore):
     def __init__(self, url: str):
         self.url = url
         self.engine = make_engine(url)
@@ -457,6 +458,9 @@ class Store(SweepStore, RetentionStore):
         if progress is not None:
             values["progress"] = dumps(dict(progress))
         with self.write() as conn:
+            if status == CANCELLED and document is None:
+                document, result = self._partial(conn, seq, result)
+                values["result"] = dumps(result) if result is not None else None
             res = conn.execute(update(jobs).where(jobs.c.seq == seq, jobs.c.lease_owner == owner,
                                                   jobs.c.status == RUNNING).values(**values))
             if res.rowcount != 1:
@@ -466,6 +470,32 @@ class Store(SweepStore, RetentionStore):
             self._drop_live(conn, seq)
             self._event(conn, seq, "state", state_event(status, result, error), now)
             return True
+
+    @staticmethod
+    def _partial(conn: Connection, seq: int, result: Mapping[str, Any] | None
+                 ) -> tuple[str | None, Mapping[str, Any] | None]:
+        """A job cancelled while running keeps its best-so-far solution: the live document of its
+        last mesh iteration (a closed loop's: the flight so far) when that iterate solved (status
+        optimal or acceptable, so feasible on its mesh), marked ``partial: true``; its result says
+        so too.  ``(None, result)`` when there is none."""
+        row = conn.execute(select(documents.c.body).where(documents.c.job_seq == seq,
+                                                          documents.c.kind == "live")).first()
+        if row is None:
+            return None, result
+        try:
+            doc = json.loads(row.body)
+        except ValueError:
+            return None, result
+        if not isinstance(doc, dict) or doc.get("status") not in ("optimal", "acceptable"):
+            return None, result
+        last = (doc.get("mesh_history") or [{}])[-1].get("iteration")
+        where = f"mesh iteration {last}" if last is not None else "its last iterate"
+        doc["partial"] = True
+        doc["message"] = (f"partial: the job was cancelled; this is {where}, the last solved before it stopped "
+                          f"(not refined to the mesh tolerance). {doc.get('message') or ''}").strip()
+        kept = {**(result or {}), "status": doc["status"], "objective": doc.get("objective"),
+                "message": doc["message"], "partial": True}
+        return json.dumps(doc, separators=(",", ":")), kept
 
     def requeue(self, seq: int, owner: str, reason: str, *, count_attempt: bool = False) -> bool:
         """Put a running job back in the queue (shutdown); the attempt is not counted unless asked."""

@@ -2,21 +2,23 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Callable, Literal
 
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
 from fastapi import Path as P
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import PlainTextResponse, StreamingResponse
 
-from ... import resources, solution_formats as formats
+from ... import queue, resources, solution_formats as formats
 from ...submission import prepare, request_hash
 from ...errors import Conflict, InvalidRequest, NotFound
-from ...status import ACTIVE, RUNNING, TERMINAL
+from ...status import ACTIVE, QUEUED, RUNNING, TERMINAL
 from ...store import IdempotencyConflict
 from ..deps import Runtime, changing, errors, rate_limit, runtime, tenant
+from ..media import yaml_body
 from ..pagination import page, uncursor
 from ..sse import SSE_EVENT, event_stream
 from ..schemas import Job, JobPage, JobRequest, JobStatus
@@ -24,6 +26,35 @@ from ..schemas import Job, JobPage, JobRequest, JobStatus
 router = APIRouter(tags=["jobs"])
 
 JobId = Annotated[str, P(max_length=64, description="The job's id.", examples=["0f3c8f0b2f6e4a7e9d1c3b5a79e8d6c4"])]
+
+
+#: How long DELETE waits for a running job's worker to stop it.
+DELETE_WAIT_SECONDS = 15.0
+
+
+async def delete_after_cancel(delete: Callable[[], tuple[str, Any]], cancel: Callable[[], Any], *, what: str,
+                              path: str) -> None:
+    """Delete (``delete()`` -> the store's outcome); a job (or sweep) still active is cancelled
+    first (``cancel()``), and deleted once it has ended.  Raises 404 / 409 as the outcome says."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + DELETE_WAIT_SECONDS
+    cancelled = False
+    while True:
+        outcome, detail = await run_in_threadpool(delete)
+        if outcome == "missing":
+            raise NotFound(f"no {what}")
+        if outcome == "member":
+            raise Conflict(f"the job belongs to sweep {detail}: DELETE /sweeps/{detail} deletes it with its sweep")
+        if outcome != "active":
+            return
+        if not cancelled:
+            await run_in_threadpool(cancel)
+            cancelled = True
+            continue  # a queued one is cancelled at once
+        if loop.time() >= deadline:
+            raise Conflict(f"the {what} is still {detail}: it was asked to stop and has not yet; DELETE "
+                           f"{path} again in a moment")
+        await asyncio.sleep(0.2)
 
 
 def _job_or_404(rt: Runtime, job_id: str, who: str, **kw: Any) -> dict[str, Any]:
@@ -34,14 +65,15 @@ def _job_or_404(rt: Runtime, job_id: str, who: str, **kw: Any) -> dict[str, Any]
 
 
 @router.post(
-    "/jobs", status_code=202, response_model=Job, summary="Submit a job",
+    "/jobs", status_code=202, response_model=Job, summary="Submit a job", openapi_extra=yaml_body("JobRequest"),
     description="A library problem by name (`problem`, with `parameters`) or a whole `spec`; `options` nested or "
                 "as dotted keys; with `closed_loop`, a closed-loop job (or a closed-loop `case` by name, "
                 "GET /closed-loop-cases). Everything is validated before the job is accepted; the job is stored "
                 "(committed) before the response. With an `Idempotency-Key` header, the same key and body "
                 "return the same job; the same key with another body is refused (422). `warm_start` names an "
                 "earlier job of yours whose solution starts this one (404 if there is none, 409 while it "
-                "has no solution).",
+                "has no solution). The body is JSON or YAML (`application/yaml`); POST /validate checks the same "
+                "request without submitting it.",
     responses={202: {"description": "Accepted: queued. `Location` names the job.",
                      "headers": {"Location": {"schema": {"type": "string"}, "description": "/jobs/{id}"}}},
                **changing(400, 404, 409, 413, 422, 429, 507)})
@@ -129,9 +161,16 @@ def list_jobs(request: Request, who: str = Depends(tenant),
 
 
 @router.get("/jobs/{job_id}", response_model=Job, summary="A job: state, timestamps, live progress, result",
+            description="A queued job also has `queue`: its position (1: next), the jobs queued and running, "
+                        "and estimates of when it starts and ends, with what they are based on.",
             responses=errors(404, 422))
 def get_job(job_id: JobId, request: Request, who: str = Depends(tenant)) -> dict[str, Any]:
-    return resources.resource(_job_or_404(runtime(request), job_id, who))
+    rt = runtime(request)
+    job = _job_or_404(rt, job_id, who)
+    out = resources.resource(job)
+    if job["status"] == QUEUED:
+        out["queue"] = queue.standing(rt.store, job, int(rt.executor.status().get("workers") or 0))
+    return out
 
 
 @router.get("/jobs/{job_id}/spec", summary="The spec the job solves (a library problem's as it was then)",
@@ -157,21 +196,20 @@ def cancel(job_id: JobId, request: Request, who: str = Depends(tenant)) -> dict[
     return resources.resource(job)
 
 
-@router.delete("/jobs/{job_id}", status_code=204, summary="Delete a finished job and all it stored",
+@router.delete("/jobs/{job_id}", status_code=204, summary="Delete a job and all it stored",
                description="Its spec, events, solution documents and log go too (the tenant's storage quota "
-                           "gets the room back). A queued or running job is cancelled first (409); a sweep's "
-                           "jobs go with their sweep (DELETE /sweeps/{id}, 409 here). `retention_days` deletes "
-                           "finished jobs by itself.",
+                           "gets the room back); GET /jobs/{id} is 404 after. A queued job is cancelled and "
+                           "deleted at once; a running one is cancelled first (its solve process ended, as by "
+                           "POST /jobs/{id}/cancel) and deleted once its worker has stopped it, within about a "
+                           f"second (409 if it has not stopped within {DELETE_WAIT_SECONDS:g} s: DELETE again). "
+                           "A sweep's jobs go with their sweep (DELETE /sweeps/{id}, 409 here). "
+                           "`retention_days` deletes finished jobs by itself.",
                response_class=Response, responses={204: {"description": "Deleted."}, **changing(404, 409, 422)})
-def delete_job(job_id: JobId, request: Request, who: str = Depends(tenant)) -> Response:
+async def delete_job(job_id: JobId, request: Request, who: str = Depends(tenant)) -> Response:
     rt = runtime(request)
-    outcome, detail = rt.store.delete_job(job_id, who)
-    if outcome == "missing":
-        raise NotFound(f"no job {job_id}")
-    if outcome == "member":
-        raise Conflict(f"the job belongs to sweep {detail}: DELETE /sweeps/{detail} deletes it with its sweep")
-    if outcome == "active":
-        raise Conflict(f"the job is {detail}: cancel it first (POST /jobs/{job_id}/cancel)")
+    await delete_after_cancel(
+        lambda: rt.store.delete_job(job_id, who), lambda: rt.store.request_cancel(job_id, who),
+        what=f"job {job_id}", path=f"/jobs/{job_id}")
     if rt.quota is not None:
         rt.quota.forget(who)
     return Response(status_code=204)
@@ -183,7 +221,7 @@ _SOLUTION_200 = {
     "content": {
         "application/json": {"schema": {"anyOf": [{"$ref": "#/components/schemas/Solution"},
                                                   {"$ref": "#/components/schemas/Samples"}]}},
-        "text/csv": {"schema": {"type": "string"}, "example": "# phase: descent\ntime,x,y,v,theta\n0.0,0.0,..."},
+        "text/csv": {"schema": {"type": "string"}, "example": "phase,time,x,y,v,theta,lambda_x\ndescent,0.0,0.0,..."},
     },
 }
 
@@ -191,8 +229,10 @@ _SOLUTION_200 = {
 @router.get("/jobs/{job_id}/solution", summary="The solution document, CSV tables or dense samples",
             description="`t=0,0.5,1` or `t=start:stop:count` samples the collocation polynomials (states and "
                         "controls) at those times, at most `max_sample_values` numbers (times x states and "
-                        "controls; 422 at `query.t` with the limit beyond). CSV is streamed. `format=csv` gives one table per phase, each after a "
-                        "`# phase: NAME` line. `partial=true` gives, while the job runs, the latest mesh "
+                        "controls; 422 at `query.t` with the limit beyond). CSV is streamed. `format=csv` gives one tidy table: "
+                        "`phase`, `time`, then every state, control and costate (`lambda_NAME`), one row per node "
+                        "(a cell empty where its phase has no such column); `layout=blocks` gives one table per "
+                        "phase instead, each after a `# phase: NAME` line. `partial=true` gives, while the job runs, the latest mesh "
                         "iteration's document. Send `If-None-Match` with the ETag to get 304 when unchanged.",
             response_class=Response,
             responses={200: _SOLUTION_200, 304: {"description": "Not modified (matches If-None-Match)."},
@@ -202,6 +242,9 @@ async def get_solution(job_id: JobId, request: Request, who: str = Depends(tenan
                  t: Annotated[str | None, Query(max_length=4000, description="Sample times.",
                                                 examples=["0:1:11"])] = None,
                  phase: Annotated[str | None, Query(max_length=64)] = None,
+                 layout: Annotated[Literal["table", "blocks"], Query(description=(
+                     "CSV only: one tidy table with a `phase` column (table), or a table per phase "
+                     "(blocks)."))] = "table",
                  partial: Annotated[bool, Query(description="The latest mesh's document while running.")] = False,
                  if_none_match: Annotated[str | None, Header(max_length=2000)] = None) -> Response:
     rt = runtime(request)
@@ -215,7 +258,7 @@ async def get_solution(job_id: JobId, request: Request, who: str = Depends(tenan
             raise Conflict(f"the job is {job['status']}: no solution{hint}")
         raise Conflict(f"the job {job['status']} without a solution")
     body, tag = doc
-    variant = f"{format}|{t}|{phase}"
+    variant = f"{format}|{t}|{phase}" + (f"|{layout}" if layout != "table" else "")
     etag = f'"{tag}"' if variant == "json|None|None" else f'"{tag}-{request_hash({"v": variant})[:12]}"'
     headers = {"ETag": etag, "Cache-Control": "no-cache"}
     if _etag_matches(if_none_match, etag):
@@ -230,7 +273,7 @@ async def get_solution(job_id: JobId, request: Request, who: str = Depends(tenan
             return StreamingResponse(_chunks(text), media_type=media, headers=headers)
         return Response(text, media_type=media, headers=headers)
     if format == "csv":
-        return StreamingResponse(formats.solution_csv_chunks(body, phase), media_type="text/csv; charset=utf-8",
+        return StreamingResponse(formats.solution_csv_chunks(body, phase, layout), media_type="text/csv; charset=utf-8",
                                  headers=headers)
     return Response(body, media_type="application/json", headers=headers)
 

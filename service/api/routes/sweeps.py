@@ -18,7 +18,9 @@ from ... import sweeps as logic
 from ...errors import Conflict, InvalidRequest, NotFound
 from ...status import ACTIVE, TERMINAL, JobStatus
 from ..deps import Runtime, changing, errors, rate_limit, runtime, tenant
-from ..schemas import SweepPage, SweepRequest
+from ..media import yaml_body
+from .jobs import DELETE_WAIT_SECONDS, delete_after_cancel
+from ..schemas import Sweep, SweepPage, SweepRequest
 from ..pagination import page, uncursor
 from ..sse import SSE_EVENT, event_stream, resume_from
 
@@ -66,10 +68,12 @@ def _settle(rt: Runtime, sweep: dict[str, Any]) -> bool:
     return False
 
 
-@router.post("/sweeps", status_code=202, summary="Submit a sweep",
+@router.post("/sweeps", status_code=202, response_model=Sweep, summary="Submit a sweep",
+             openapi_extra=yaml_body("SweepRequest"),
              description="Validated like a job, plus the grid (every value checked against the parameter's "
                          "bounds), the mode and the outputs. One member job per grid point; the sweep runs "
-                         "as one unit of work (continuation, reusing the built NLP) in one solve process.",
+                         "as one unit of work (continuation, reusing the built NLP) in one solve process. "
+                         "JSON or YAML (`application/yaml`).",
              responses={202: {"description": "Accepted: queued. `Location` names the sweep."},
                         **changing(404, 413, 422, 429, 507)})
 async def submit(body: SweepRequest, request: Request, response: Response,
@@ -112,9 +116,10 @@ def list_sweeps(request: Request, who: str = Depends(tenant),
     return page(request, "/sweeps", [logic.resource(r) for r in rows], nxt)
 
 
-@router.get("/sweeps/{sweep_id}", summary="A sweep: its members, their states and the summary table",
+@router.get("/sweeps/{sweep_id}", response_model=Sweep,
+            summary="A sweep: its members, their states and the summary table",
             description="`format=csv`: the summary table alone (member, job, status, swept parameters, outputs).",
-            responses={200: {"content": {"application/json": {}, "text/csv": {"schema": {"type": "string"}}}},
+            responses={200: {"content": {"text/csv": {"schema": {"type": "string"}}}},
                        **errors(404, 422)})
 def get_sweep(sweep_id: SweepId, request: Request, who: str = Depends(tenant),
               format: Annotated[Literal["json", "csv"], Query(description="json or csv")] = "json") -> Any:
@@ -128,7 +133,7 @@ def get_sweep(sweep_id: SweepId, request: Request, who: str = Depends(tenant),
     return logic.resource(sweep, table)
 
 
-@router.post("/sweeps/{sweep_id}/cancel", status_code=202, summary="Cancel a sweep and its unfinished members",
+@router.post("/sweeps/{sweep_id}/cancel", status_code=202, response_model=Sweep, summary="Cancel a sweep and its unfinished members",
              responses={202: {"description": "Cancelled, or the cancel is on its way to the worker."},
                         **changing(404, 409, 422)})
 def cancel(sweep_id: SweepId, request: Request, who: str = Depends(tenant)) -> dict[str, Any]:
@@ -142,17 +147,16 @@ def cancel(sweep_id: SweepId, request: Request, who: str = Depends(tenant)) -> d
     return logic.resource(sweep)
 
 
-@router.delete("/sweeps/{sweep_id}", status_code=204, summary="Delete a finished sweep and all its jobs",
+@router.delete("/sweeps/{sweep_id}", status_code=204, summary="Delete a sweep and all its jobs",
                description="Its unit of work and its members, with their events, documents and logs. A sweep "
-                           "still queued or running is cancelled first (409).",
+                           "still queued or running is cancelled first and deleted once its worker has stopped "
+                           f"it (409 if that takes more than {DELETE_WAIT_SECONDS:g} s: DELETE again).",
                response_class=Response, responses={204: {"description": "Deleted."}, **changing(404, 409, 422)})
-def delete_sweep(sweep_id: SweepId, request: Request, who: str = Depends(tenant)) -> Response:
+async def delete_sweep(sweep_id: SweepId, request: Request, who: str = Depends(tenant)) -> Response:
     rt = runtime(request)
-    outcome, detail = rt.store.delete_sweep(sweep_id, who)
-    if outcome == "missing":
-        raise NotFound(f"no sweep {sweep_id}")
-    if outcome == "active":
-        raise Conflict(f"the sweep is {detail}: cancel it first (POST /sweeps/{sweep_id}/cancel)")
+    await delete_after_cancel(
+        lambda: rt.store.delete_sweep(sweep_id, who), lambda: rt.store.request_cancel_sweep(sweep_id, who),
+        what=f"sweep {sweep_id}", path=f"/sweeps/{sweep_id}")
     _specs.pop(sweep_id, None)
     if rt.quota is not None:
         rt.quota.forget(who)
