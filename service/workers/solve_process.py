@@ -14,7 +14,9 @@ for a sweep's unit of work.  Messages go back as JSON lines on the progress file
   they come;
 * finally ``{"kind": "result", "solution": {...}}`` or ``{"kind": "error", ...}``.
 
-stdout and stderr (IPOPT's output among them) go to the job's log file.  The
+stdout and stderr (IPOPT's output among them) go to the job's log file, with a line of this
+process's own for each stage and mesh iteration and for the outcome (:func:`log_line`), so the log
+says what happened even at IPOPT's ``print_level`` 0 (the default, which prints nothing).  The
 address-space limit is set before the job is read.  The spec is
 validated again here with :func:`problems.validate`; nothing a client sent is
 ever evaluated as code or unpickled.
@@ -97,6 +99,7 @@ def serve_one(channel: Channel, memory_mb: int) -> int:
         job = json.loads(line)
         solution = run(job, channel)
     except MemoryError:
+        log(f"out of memory (limit {memory_mb} MiB)")
         channel.send({"kind": "error", "type": "MemoryError",
                       "message": f"the solve ran out of memory (limit {memory_mb} MiB)"})
         return 3
@@ -109,6 +112,9 @@ def serve_one(channel: Channel, memory_mb: int) -> int:
             traceback.print_exc()
         channel.send(message)
         return 2
+    status, objective, note = (getattr(solution, k, None) for k in ("status", "objective", "message"))
+    log(f"done: {status}" + (f", objective {objective:.10g}" if isinstance(objective, (int, float)) else "")
+        + (f": {note}" if note else ""))
     channel.send_raw('{"kind":"result","solution":' + solution.model_dump_json() + "}")
     return 0
 
@@ -125,7 +131,33 @@ def main(argv: list[str] | None = None) -> int:
     return serve_one(channel, args.memory_mb)
 
 
+def log(text: str) -> None:
+    print(f"[costate] {text}", flush=True)
+
+
+def log_line(event: dict[str, Any]) -> str | None:
+    """The log's line for a progress event (stages and mesh iterations; the NLP's iterations are
+    IPOPT's to print, and a closed loop's steps too many)."""
+    kind = event.get("kind")
+    if kind == "stage":
+        return f"stage: {event.get('stage')}"
+    if kind != "mesh":
+        return None
+    parts = [f"mesh {event.get('mesh_iteration')}: {event.get('intervals')} intervals, {event.get('points')} points",
+             f"NLP {event.get('status')}"]
+    if isinstance(event.get("objective"), (int, float)):
+        parts.append(f"objective {event['objective']:.10g}")
+    if isinstance(event.get("max_error"), (int, float)):
+        parts.append(f"max relative error {event['max_error']:.3g}")
+    return ", ".join(parts)
+
+
 def run(job: dict[str, Any], channel: Channel):
+    options = job.get("options") or {}
+    level = (options.get("nlp") or {}).get("print_level", 0) if isinstance(options, dict) else 0
+    log(f"solving {(job.get('spec') or {}).get('name', '?')}"
+        + (f" (a sweep of {len(job['sweep'].get('points') or [])} members)" if "sweep" in job else "")
+        + f"; IPOPT prints at options.nlp.print_level = {level}" + (" (nothing; 5 for its iterations)" if not level else ""))
     if "sweep" in job:  # a sweep's members, by continuation in this one process
         return run_sweep(job, channel)
     spec = validate(job["spec"])
@@ -133,6 +165,9 @@ def run(job: dict[str, Any], channel: Channel):
     parameters = job.get("parameters") or None
 
     def progress(event: dict[str, Any]) -> None:
+        line = log_line(event)
+        if line is not None:
+            log(line)
         try:
             channel.send(event)
         except BrokenPipeError:
