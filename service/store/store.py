@@ -488,7 +488,9 @@ class Store(SweepStore, RetentionStore, QueueStore):
             return None, result
         if not isinstance(doc, dict) or doc.get("status") not in ("optimal", "acceptable"):
             return None, result
-        last = (doc.get("mesh_history") or [{}])[-1].get("iteration")
+        mesh = conn.execute(select(events.c.data).where(events.c.job_seq == seq, events.c.kind == "mesh")
+                            .order_by(events.c.id.desc()).limit(1)).scalar()
+        last = json.loads(mesh).get("mesh_iteration") if mesh else None  # (the live document's mesh)
         where = f"mesh iteration {last}" if last is not None else "its last iterate"
         doc["partial"] = True
         doc["message"] = (f"partial: the job was cancelled; this is {where}, the last solved before it stopped "

@@ -287,7 +287,7 @@ def test_log_says_what_happened_at_print_level_0(solving):
         log = c.get(f"/jobs/{job['id']}/log").text
     assert done["status"] == "succeeded"
     assert "[costate] solving brachistochrone; IPOPT prints at options.nlp.print_level = 0" in log
-    assert re.search(r"\[costate\] mesh 1: \d+ intervals, \d+ points, NLP optimal, objective ", log), log
+    assert re.search(r"\[costate\] mesh \d+: \d+ intervals, \d+ points, NLP optimal, objective ", log), log
     assert f"[costate] done: {done['result']['status']}, objective " in log
 
 
@@ -319,9 +319,11 @@ def test_a_cancelled_job_keeps_its_last_solved_mesh_as_a_partial_solution(solvin
         assert r.status_code == 200
         doc = r.json()
         assert doc["partial"] is True and doc["message"].startswith("partial: the job was cancelled")
-        assert doc["objective"] == final["result"]["objective"] and doc["mesh_history"]
+        assert doc["objective"] == final["result"]["objective"] and doc["phases"]
+        meshes = [e["data"]["mesh_iteration"] for e in read_events(c, job["id"]) if e["event"] == "mesh"]
+        assert f"this is mesh iteration {meshes[-1]}, the last solved" in doc["message"]
         assert c.get(f"/jobs/{job['id']}/solution", params={"format": "csv"}).text.startswith("phase,time,")
-        assert "[costate] mesh 1:" in c.get(f"/jobs/{job['id']}/log").text
+        assert "[costate] mesh 0:" in c.get(f"/jobs/{job['id']}/log").text
         events = read_events(c, job["id"])
         assert events[-1]["data"]["status"] == "cancelled"
         assert c.delete(f"/jobs/{job['id']}").status_code == 204

@@ -235,7 +235,7 @@ def test_dense_samples_are_bounded_and_csv_is_streamed(make_server):
         assert rows[0] == "time,phase,v,x,y,theta" and len(rows) == 251
         with c.stream("GET", f"/jobs/{job['id']}/solution", params={"format": "csv"}) as r:
             assert r.status_code == 200 and "content-length" not in r.headers
-            assert r.read().decode().startswith("# phase: descent\ntime,")
+            assert r.read().decode().startswith("phase,time,")
         r = c.get(f"/jobs/{job['id']}/solution", params={"format": "csv", "phase": "nope"})
         assert r.status_code == 422 and r.json()["errors"][0]["path"] == "query.phase"
 
@@ -370,7 +370,7 @@ def test_a_sweep_stores_its_spec_once(make_server):
 def test_delete_jobs_and_sweeps_and_the_storage_quota(make_server):
     """Item 3: a tenant could fill the disk, and nothing could be deleted.  Now a tenant's jobs may
     hold ``storage_quota_mb`` (507 past it, naming the setting), and DELETE /jobs/{id} and
-    DELETE /sweeps/{id} remove finished ones with all they stored (active ones: 409)."""
+    DELETE /sweeps/{id} remove them with all they stored (an active one is cancelled first; issue 21)."""
     srv: Server = make_server(workers=0, args=["--api-key", f"alice={ALICE}", "--api-key", f"bob={BOB}"],
                               env={"COSTATE_STORAGE_QUOTA_MB": "0.3"}).start()
     spec = _wide_spec(5000)  # ~ 95 KB
@@ -386,11 +386,9 @@ def test_delete_jobs_and_sweeps_and_the_storage_quota(make_server):
         assert "storage_quota_mb" in r.json()["detail"] and r.headers["content-type"].startswith("application/problem")
         assert 2 <= len(ids) <= 3
         assert b.post("/jobs", json={"spec": spec}).status_code == 202  # bob has his own quota
-        r = a.delete(f"/jobs/{ids[0]}")
-        assert r.status_code == 409 and "cancel it first" in r.json()["detail"]
-        assert a.post(f"/jobs/{ids[0]}/cancel").status_code == 202
         assert b.delete(f"/jobs/{ids[0]}").status_code == 404  # not bob's
-        assert a.delete(f"/jobs/{ids[0]}").status_code == 204
+        assert a.get(f"/jobs/{ids[0]}").json()["status"] == "queued"
+        assert a.delete(f"/jobs/{ids[0]}").status_code == 204  # queued: cancelled, then deleted
         assert a.get(f"/jobs/{ids[0]}").status_code == 404
         assert a.get(f"/jobs/{ids[0]}/events").status_code == 404
         assert a.post("/jobs", json={"spec": spec}).status_code == 202  # room again
@@ -399,9 +397,8 @@ def test_delete_jobs_and_sweeps_and_the_storage_quota(make_server):
         sweep = b.get(r.headers["location"]).json()
         member = sweep["members"][0]["id"]
         assert "DELETE /sweeps/" in b.delete(f"/jobs/{member}").json()["detail"]
-        assert b.delete(f"/sweeps/{sweep['id']}").status_code == 409
-        assert b.post(f"/sweeps/{sweep['id']}/cancel").status_code == 202
-        assert b.delete(f"/sweeps/{sweep['id']}").status_code == 204
+        assert a.delete(f"/sweeps/{sweep['id']}").status_code == 404  # not alice's
+        assert b.delete(f"/sweeps/{sweep['id']}").status_code == 204  # queued: cancelled, then deleted
         assert b.get(f"/sweeps/{sweep['id']}").status_code == 404
         assert b.get(f"/jobs/{member}").status_code == 404
 

@@ -223,8 +223,8 @@ def test_events_resume_after_last_event_id_and_formats(server):
         csv = c.get(f"/jobs/{job['id']}/solution", params={"format": "csv"})
         assert csv.headers["content-type"].startswith("text/csv") and csv.headers["etag"] != etag
         lines = csv.text.splitlines()
-        assert lines[0] == "# phase: descent" and lines[1].startswith("time,x,y,v,theta")
-        assert len(lines) == 2 + len(sol.phases[0].time)
+        assert lines[0].startswith("phase,time,x,y,v,theta") and lines[1].startswith("descent,")
+        assert len(lines) == 1 + len(sol.phases[0].time)
 
         tf = sol.phases[0].tf
         samples = c.get(f"/jobs/{job['id']}/solution", params={"t": f"0:{tf}:5"}).json()

@@ -33,7 +33,7 @@ def test_client_submit_wait_solution_and_errors(server):
         sol = c.solution(job.id)
         assert isinstance(sol, Solution) and sol.objective == pytest.approx(final.result.objective)
         assert sol.phases[0].states["x"][-1] == pytest.approx(3.0)
-        assert c.solution(job.id, format="csv").startswith("# phase: descent")
+        assert c.solution(job.id, format="csv").startswith("phase,time,x,")
         samples = c.solution(job.id, t=[0.0, sol.phases[0].tf])
         assert samples["states"]["x"] == pytest.approx([0.0, 3.0], abs=1e-6)
         assert [e.id for e in c.events(job.id, last_event_id=seen[-2].id)] == [seen[-1].id]
@@ -64,7 +64,7 @@ def test_cli_submit_wait_status_fetch_cancel(server, tmp_path):
 
     out = tmp_path / "bd.csv"
     r = costate("fetch", job_id, "--format", "csv", "--out", str(out), "--server", server.url)
-    assert r.returncode == 0 and out.read_text().startswith("# phase:")
+    assert r.returncode == 0 and out.read_text().startswith("phase,time,")
     r = costate("fetch", job_id, "--server", server.url)
     assert r.returncode == 0 and json.loads(r.stdout)["status"] in ("optimal", "acceptable")
 

@@ -116,17 +116,23 @@ def test_parse_times_rejects(text):
     assert info.value.errors[0]["path"] == "query.t"
 
 
-def test_solution_csv_one_table_per_phase():
+def test_solution_csv_one_tidy_table_or_a_block_per_phase():
     doc = {"status": "optimal", "phases": [
         {"name": "a", "t0": 0, "tf": 1, "time": [0, 1], "states": {"x": [1.0, 2.0]}, "controls": {"u": [0.5, 0.25]},
          "costates": {"x": [3.0, 4.0]}, "mesh": {"breaks": [0, 1], "points": [1]}},
         {"name": "b", "t0": 1, "tf": 2, "time": [1, 2], "states": {"x": [2.0, 3.0]},
          "mesh": {"breaks": [1, 2], "points": [1]}}]}
-    text = solution_csv(json.dumps(doc))
+    assert solution_csv(json.dumps(doc)).splitlines() == [
+        "phase,time,x,u,lambda_x", "a,0,1.0,0.5,3.0", "a,1,2.0,0.25,4.0", "b,1,2.0,,", "b,2,3.0,,"]
+    assert solution_csv(json.dumps(doc), phase="b").splitlines() == ["phase,time,x", "b,1,2.0", "b,2,3.0"]
+    text = solution_csv(json.dumps(doc), layout="blocks")
     first, second = text.split("\n\n")
     assert first.splitlines() == ["# phase: a", "time,x,u,lambda_x", "0,1.0,0.5,3.0", "1,2.0,0.25,4.0"]
     assert second.splitlines()[:2] == ["# phase: b", "time,x"]
-    assert solution_csv(json.dumps(doc), phase="b").startswith("# phase: b")
+    assert solution_csv(json.dumps(doc), phase="b", layout="blocks").startswith("# phase: b")
+    with pytest.raises(InvalidRequest) as info:
+        solution_csv(json.dumps(doc), layout="wide")
+    assert info.value.errors[0]["path"] == "query.layout"
 
 
 def test_api_keys_from_the_environment_as_text_or_json(monkeypatch):

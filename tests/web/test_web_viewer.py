@@ -217,7 +217,7 @@ def test_downloads(server, bunt, new_context):
     assert "__VISER_EMBED_DATA__" in snap.text and "http://" not in snap.text.split("<script")[0].replace(
         "http://www.w3.org", "")
     assert doc.json() == doc_api
-    assert csv.text == csv_api and csv.text.startswith("# phase: cruise")
+    assert csv.text == csv_api and csv.text.startswith("phase,time,")
 
     ctx, _ = new_context()
     page = ctx.new_page()
