@@ -347,7 +347,8 @@ class SweepMember(BaseModel):
     status: JobStatus
     parameters: dict[str, float | None] = Field(description="The swept parameters' values at this point.")
     result: JobResult | None
-    error: JobError | None
+    error: dict[str, Any] | None = Field(description="Why it did not succeed (as a job's `error`; a member "
+                                                     "settled with its sweep may have only a `message`).")
     links: JobLinks
 
 
