@@ -510,10 +510,14 @@ class Store(SweepStore, RetentionStore, QueueStore):
                 return False
             if row.cancel_requested:
                 err = {"type": "cancelled", "message": "cancelled by request"}
+                document, result = self._partial(conn, seq, None)
                 conn.execute(update(jobs).where(jobs.c.seq == seq).values(
                     status=CANCELLED, finished_at=now, updated_at=now, lease_owner=None, lease_expires=None,
-                    error=dumps(err)))
-                self._event(conn, seq, "state", {"status": CANCELLED, "error": err}, now)
+                    error=dumps(err), result=dumps(result) if result is not None else None))
+                if document is not None:
+                    self._put_solution(conn, seq, document, now)
+                self._drop_live(conn, seq)
+                self._event(conn, seq, "state", state_event(CANCELLED, result, err), now)
                 return True
             attempts = row.attempts if count_attempt else max(0, row.attempts - 1)
             conn.execute(update(jobs).where(jobs.c.seq == seq).values(
@@ -556,9 +560,13 @@ class Store(SweepStore, RetentionStore, QueueStore):
                                                     progress=None))
                     data: dict[str, Any] = {"status": QUEUED, "reason": f"re-queued: {why}"}
                 else:
+                    document, result = self._partial(conn, r.seq, None) if status == CANCELLED else (None, None)
+                    kept = {"result": dumps(result)} if result is not None else {}
                     res = conn.execute(fence.values(status=status, updated_at=now, finished_at=now,
-                                                    lease_owner=None, lease_expires=None, error=dumps(err)))
-                    data = {"status": status, "error": err}
+                                                    lease_owner=None, lease_expires=None, error=dumps(err), **kept))
+                    data = state_event(status, result, err)
+                    if res.rowcount == 1 and document is not None:
+                        self._put_solution(conn, r.seq, document, now)
                 if res.rowcount == 1:
                     self._drop_live(conn, r.seq)
                     self._event(conn, r.seq, "state", data, now)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import time
 from pathlib import Path
@@ -263,6 +264,43 @@ def test_progress_and_live_document(store: Store):
     assert "hello" in store.get_log(j["seq"])
     store.finish(j["seq"], "w/1/0", "succeeded", document="{}")
     assert store.get_document(j["seq"], "live") is None  # the final one supersedes it
+
+
+@pytest.mark.parametrize("how", ["finish", "requeue", "reap"])
+def test_a_job_cancelled_while_running_keeps_its_last_solved_mesh(store: Store, how: str):
+    """Issue 21, item 5: whichever way the cancel ends the run (its worker, a shutdown, the reaper),
+    the live document of a solved mesh iteration stays as the job's solution, marked partial; an
+    unsolved one does not."""
+    solved, unsolved = _job(store), _job(store)
+    for j, status in ((solved, "acceptable"), (unsolved, "infeasible")):
+        assert store.claim("w/1/0", 30)["id"] == j["id"]
+        live = json.dumps({"status": status, "objective": 2.5, "message": "", "phases": []})
+        store.record_progress(j["seq"], "w/1/0", "mesh", {"mesh_iteration": 3}, {"mesh_iteration": 3}, live)
+        store.request_cancel(j["id"], "")
+        if how == "finish":
+            assert store.finish(j["seq"], "w/1/0", "cancelled", error={"type": "cancelled", "message": "by request"})
+        elif how == "requeue":
+            assert store.requeue(j["seq"], "w/1/0", "shutdown")
+        else:
+            assert store.reap(3, owner_dead=lambda owner: True) == [(j["id"], "cancelled")]
+    job = store.get_job(solved["id"], "")
+    assert job["status"] == "cancelled" and job["result"]["partial"] is True and job["result"]["objective"] == 2.5
+    doc = json.loads(store.get_document(solved["seq"])[0])
+    assert doc["partial"] is True and doc["status"] == "acceptable"
+    assert doc["message"].startswith("partial: the job was cancelled; this is mesh iteration 3")
+    assert store.get_document(solved["seq"], "live") is None
+    assert store.events_after(solved["seq"])[-1]["data"]["result"]["partial"] is True
+    assert store.get_job(unsolved["id"], "")["result"] is None and store.get_document(unsolved["seq"]) is None
+
+
+def test_queue_standing_follows_the_claim_order(store: Store):
+    a, b, c = _job(store, 0), _job(store, 5), _job(store, 0)
+    assert [store.queue_standing(j["seq"])["ahead"] for j in (a, b, c)] == [1, 0, 2]
+    store.claim("w/1/0", 30)  # b runs
+    assert store.queue_standing(b["seq"]) is None
+    assert store.queue_standing(c["seq"]) == {"ahead": 1, "queued": 2, "running": 1}
+    store.finish(b["seq"], "w/1/0", "succeeded", result={"status": "optimal"})
+    assert len(store.recent_run_seconds("p")) == 1 and store.recent_run_seconds("other") == []
 
 
 def _claimer(url: str, owner: str, out) -> None:
