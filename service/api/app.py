@@ -252,6 +252,9 @@ def _exception_handlers(app: FastAPI) -> None:
         for e in err.errors():
             if e.get("type") == "json_invalid":
                 why = str(e.get("ctx", {}).get("error", "")) or "it does not parse"
+                at = [p for p in e.get("loc", ()) if isinstance(p, int)]
+                if at:
+                    why += f" at character {at[0] + 1}"
                 return error_response(MalformedBody(f"the body is not valid JSON: {why}",
                                                     errors=[{"path": "body", "message": why}]))
         items = validation_items(err.errors())

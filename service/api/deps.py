@@ -245,8 +245,8 @@ _DESCRIPTIONS = {
 
 _EXAMPLES: dict[int, dict[str, Any]] = {
     400: {"type": "urn:costate:error:malformed-body", "title": "Malformed body", "status": 400,
-          "detail": "the body is not valid JSON: expected ',' or '}' at line 1, column 12",
-          "errors": [{"path": "body", "message": "expected ',' or '}' at line 1, column 12"}]},
+          "detail": "the body is not valid JSON: Expecting value at character 13",
+          "errors": [{"path": "body", "message": "Expecting value at character 13"}]},
     401: {"type": "urn:costate:error:unauthorized", "title": "Unauthorized", "status": 401,
           "detail": "unknown API key"},
     403: {"type": "urn:costate:error:forbidden", "title": "Forbidden", "status": 403,

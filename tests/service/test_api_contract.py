@@ -189,8 +189,9 @@ def test_other_media_types_are_refused_with_415(idle):
 
 def test_every_error_has_a_costate_urn(idle):
     with idle.client() as c:
-        problem(c.post("/jobs", content=b"{not json", headers={"content-type": "application/json"}), 400,
-                "malformed-body")
+        body = problem(c.post("/jobs", content=b'{"problem": ', headers={"content-type": "application/json"}), 400,
+                       "malformed-body")
+        assert body["errors"] == [{"path": "body", "message": "Expecting value at character 13"}]
         problem(c.get("/nowhere"), 404, "not-found")
         problem(c.put("/jobs"), 405, "method-not-allowed")
         problem(c.post("/jobs", json={"problem": "bunt", "colour": 1}), 422, "invalid-request")

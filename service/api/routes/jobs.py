@@ -174,7 +174,8 @@ def get_job(job_id: JobId, request: Request, who: str = Depends(tenant)) -> dict
 
 
 @router.get("/jobs/{job_id}/spec", summary="The spec the job solves (a library problem's as it was then)",
-            responses={200: {"content": {"application/json": {"schema": {"type": "object"}}}},
+            responses={200: {"content": {"application/json": {"schema": {"type": "object", "description": (
+                "The spec as it was accepted (a Spec, though numbers may be given as numeric text).")}}}},
                        **errors(404, 422)})
 def get_spec(job_id: JobId, request: Request, who: str = Depends(tenant)) -> dict[str, Any]:
     return _job_or_404(runtime(request), job_id, who, with_spec=True)["spec"]
