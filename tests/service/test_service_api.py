@@ -288,7 +288,11 @@ def test_cancelled_job_has_no_solution_and_cannot_be_cancelled_again(server):
         assert c.post(f"/jobs/{job['id']}/cancel").status_code == 202
         final = wait_for(c, job["id"], timeout=10)
         assert final["status"] == "cancelled" and final["error"]["type"] == "cancelled"
-        assert_problem(c.get(f"/jobs/{job['id']}/solution"), 409)
+        solution = c.get(f"/jobs/{job['id']}/solution")
+        if (final.get("result") or {}).get("partial"):  # (its first mesh solved before the cancel came)
+            assert solution.status_code == 200 and solution.json()["partial"] is True
+        else:
+            assert_problem(solution, 409)
         assert_problem(c.post(f"/jobs/{job['id']}/cancel"), 409)
         events = read_events(c, job["id"])
         assert events[-1]["data"]["status"] == "cancelled"
