@@ -158,9 +158,9 @@ class HierarchyController:
         self.ff = _Feedforward(model, P)
         M = model
         w = dict(weights or {})
-        self.Wy = np.diag(w.get("outputs", [3000.0, 300.0, 3e4, 3e4, 300.0]))
-        self.Wdu = np.diag(w.get("increments", [1e-3, 1e-3, 1e-3, 1e-4]))
-        self.Wu = np.diag(w.get("controls", [1e-4, 1e-4, 1e-4, 1e-5]))
+        self.Wy = np.diag(w.get("outputs", [1e5, 300.0, 3e4, 3e4, 300.0]))
+        self.Wdu = np.diag(w.get("increments", [1e-5, 1e-3, 1e-3, 1e-4]))
+        self.Wu = np.diag(w.get("controls", [1e-6, 1e-4, 1e-4, 1e-5]))
         self.ub = np.array(w.get("bounds", [4000.0, 2000.0, 4000.0, 8000.0]))
         self.N = steps
         self.iy = [M.index(s) for s in OUTPUTS]
@@ -177,22 +177,34 @@ class HierarchyController:
         self.ufb = np.zeros(len(FB))
         self.integral = {k: 0.0 for k in PID_GAINS}
         self.qp = None
+        # Offset-free MPC: a constant disturbance on the predicted states, estimated from the
+        # one-step prediction error (the paper's MPC follows Lee & Ricker's EKF-based MPC).
+        self.d = np.zeros(len(MPC_STATES))
+        self.predicted: np.ndarray | None = None
+        self.gain = float(w.get("estimator_gain", 0.5))
 
     # --------------------------------------------------------------- the MPC
-    def _mpc(self, x: np.ndarray, wp: WorkingPoint, t: float, h: float) -> np.ndarray:
-        """u^FB by the QP of eq. 36 on the model linearised about the working point."""
+    def _mpc(self, x: np.ndarray, wp: WorkingPoint, G_ff: np.ndarray, t: float, h: float) -> np.ndarray:
+        """u^FB by the QP of eq. 36 on the model linearised at this period's point (the paper's MPC
+        principle (4): a new prediction model every step): the measured state with the last
+        controls, the feedforward's force target G^FF entering as a known input offset."""
         M, N, nfb = self.M, self.N, len(FB)
-        A, B, G0, J = (np.asarray(v, float) for v in self.jac(wp.x, wp.u, self.P))
-        Jfb = J[[FORCES.index(k) for k in FB], :]
-        # A generalized-force correction dG is realised by du_c = J^+ dG (the distribution, linearised).
+        A, B, G0, J = (np.asarray(v, float) for v in self.jac(x, self.uc, self.P))
+        rows = [FORCES.index(k) for k in FB]
+        Jfb = J[rows, :]
+        # A generalized-force change dG is realised by du_c = J^+ dG (the distribution, linearised).
         Bg = B @ np.linalg.pinv(Jfb)
         ix = self.ix
         Ar = A[np.ix_(ix, ix)]
         Br = Bg[ix, :]
-        # The working point is quasi-steady with u' = a_x: the drift c keeps the ramp in the model.
-        c = np.asarray(self.M.rate(wp.x, wp.u, self.P))[ix]
+        # Drift: the rates now, plus moving the forces from where they are to the feedforward's.
+        c = np.asarray(self.M.rate(x, self.uc, self.P))[ix] + Br @ (G_ff[rows] - G0.ravel()[rows])
         Ad, Bd, cd = discretise(Ar, Br, c, h)
-        dx0 = x[ix] - wp.x[ix]
+        if self.predicted is not None:
+            self.d += self.gain * (x[ix] - self.predicted)
+        cd = cd + self.d
+        base = x.copy()
+        dx0 = np.zeros(len(ix))
         C = np.zeros((len(OUTPUTS), len(ix)))
         for k, s in enumerate(OUTPUTS):
             C[k, MPC_STATES.index(s)] = 1.0
@@ -217,7 +229,7 @@ class HierarchyController:
         ref = np.zeros(N * len(OUTPUTS))
         for k in range(1, N + 1):
             ur, _, _ = self.exp.reference(t + k * h)
-            r = np.array([ur, 0.0, 0.0, 0.0, 0.0]) - wp.x[[M.index(s) for s in OUTPUTS]]
+            r = np.array([ur, 0.0, 0.0, 0.0, 0.0]) - base[[M.index(s) for s in OUTPUTS]]
             ref[(k - 1) * len(OUTPUTS):k * len(OUTPUTS)] = r
         Wy = np.kron(np.eye(N), self.Wy)
         Wu = np.kron(np.eye(N), self.Wu)
@@ -237,6 +249,7 @@ class HierarchyController:
         lbx = np.tile(-self.ub, N)
         res = self.qp(h=H, g=g, lbx=lbx, ubx=-lbx)
         U = np.asarray(res["x"], float).ravel()
+        self.predicted = base[ix] + Ad @ dx0 + Bd @ U[:nfb] + cd
         return U[:nfb]
 
     # --------------------------------------------------------------- the PID
@@ -251,9 +264,9 @@ class HierarchyController:
             kp, ki, kd = PID_GAINS[k]
             self.integral[k] += err[k] * h
             out.append(kp * err[k] + ki * self.integral[k] + kd * rate[k])
-        # Roll and pitch: a positive angle needs a positive restoring moment (M_x = +y F, M_y = -x F).
+        # Roll and pitch: a positive angle needs a negative moment (positive M_x, M_y raise phi, theta).
         Fx, Mz, Mx, My = out
-        return np.clip(np.array([Fx, Mz, -Mx, -My]), -self.ub, self.ub)
+        return np.clip(np.array([Fx, Mz, Mx, My]), -self.ub, self.ub)
 
     # --------------------------------------------------------------- the distribution
     def _distribute(self, x: np.ndarray, wp: WorkingPoint, target: np.ndarray) -> np.ndarray:
@@ -281,9 +294,10 @@ class HierarchyController:
         if self.uc is None:
             self.uc = wp.u.copy()
         _, _, G_ff, _ = (np.asarray(v, float) for v in self.jac(wp.x, wp.u, self.P))
-        ufb = self._mpc(x, wp, t, h) if self.kind == "mpc" else self._pid(x, t, h)
+        G_ff = G_ff.ravel()
+        ufb = self._mpc(x, wp, G_ff, t, h) if self.kind == "mpc" else self._pid(x, t, h)
         self.ufb = ufb
-        target = G_ff.ravel().copy()
+        target = G_ff.copy()
         for k, name in enumerate(FB):
             target[FORCES.index(name)] += ufb[k]
         self.uc = self._distribute(x, wp, target)
