@@ -36,6 +36,7 @@ SLOW = {
     "solvers/test_minlp_parallel.py": "F-8 serially and in parallel",
     "solvers/test_closed_loop.py": "closed-loop flights",
     "solvers/test_closed_loop_cli.py": "closed-loop flights through the CLI",
+    "solvers/test_stacv.py": "the two STACV experiments under three controllers (about a minute)",
     "solvers/test_search.py": "Table 3 row by row and the search's failure classes",
     "solvers/test_sweep.py": "bunt sweeps",
     "solvers/test_reference_targets.py": "the library's published values",

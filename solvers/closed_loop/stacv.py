@@ -48,6 +48,8 @@ FORCES = ("Fx", "Fy", "Mz", "Mxc", "Myc", "Fcz")
 FB = ("Fx", "Mz", "Mxc", "Myc")
 #: Outputs of eq. 33 (yaw rate in place of the yaw angle, as eq. 35's reference is a rate).
 OUTPUTS = ("u", "v", "phi", "theta", "r")
+#: Gauss-Newton passes of the force distribution per period (two leave the roll loop poorly realised).
+PASSES = 3
 #: The prediction model's states (eq. 31 without the dropped unsprung masses).
 MPC_STATES = ("u", "v", "r", "phi", "p", "theta", "q", "zb", "w")
 
@@ -96,6 +98,7 @@ class Run:
 
     experiment: str
     controller: str
+    spec: Spec
     time: np.ndarray
     states: dict[str, np.ndarray]
     controls: dict[str, np.ndarray]
@@ -170,7 +173,8 @@ class HierarchyController:
         G = dict(zip(M.outputs, ca.vertsplit(M.y(x, u, M.P))))
         Gv = ca.vertcat(*[G[k] for k in FORCES])
         self.jac = ca.Function("stacv_lin", [x, u, M.P], [ca.jacobian(f, x), ca.jacobian(f, u), Gv,
-                                                          ca.jacobian(Gv, u)])
+                                                          ca.jacobian(Gv, u), f])
+        self.forces = ca.Function("stacv_forces", [x, u, M.P], [Gv, ca.jacobian(Gv, u)])
         self.uc_lo = np.array([float(M.spec.resolved_phase(0).controls[c].lower) for c in M.controls])
         self.uc_hi = np.array([float(M.spec.resolved_phase(0).controls[c].upper) for c in M.controls])
         self.uc: np.ndarray | None = None
@@ -189,7 +193,7 @@ class HierarchyController:
         principle (4): a new prediction model every step): the measured state with the last
         controls, the feedforward's force target G^FF entering as a known input offset."""
         M, N, nfb = self.M, self.N, len(FB)
-        A, B, G0, J = (np.asarray(v, float) for v in self.jac(x, self.uc, self.P))
+        A, B, G0, J, f0 = (np.asarray(v, float) for v in self.jac(x, self.uc, self.P))
         rows = [FORCES.index(k) for k in FB]
         Jfb = J[rows, :]
         # A generalized-force change dG is realised by du_c = J^+ dG (the distribution, linearised).
@@ -198,7 +202,7 @@ class HierarchyController:
         Ar = A[np.ix_(ix, ix)]
         Br = Bg[ix, :]
         # Drift: the rates now, plus moving the forces from where they are to the feedforward's.
-        c = np.asarray(self.M.rate(x, self.uc, self.P))[ix] + Br @ (G_ff[rows] - G0.ravel()[rows])
+        c = f0.ravel()[ix] + Br @ (G_ff[rows] - G0.ravel()[rows])
         Ad, Bd, cd = discretise(Ar, Br, c, h)
         if self.predicted is not None:
             self.d += self.gain * (x[ix] - self.predicted)
@@ -271,15 +275,15 @@ class HierarchyController:
     # --------------------------------------------------------------- the distribution
     def _distribute(self, x: np.ndarray, wp: WorkingPoint, target: np.ndarray) -> np.ndarray:
         """Eq. 52: du_c = (W_uc + W_duc + J' W_E J)^-1 (J' W_E E - W_uc (u_c - u_c^FF)), a few
-        Gauss-Newton passes at the measured state (W_uc on the deviation from the optimal-power
+        Gauss-Newton passes (:data:`PASSES`) at the measured state (W_uc on the deviation from the optimal-power
         controls, so the distribution does not fight the feedforward)."""
         uc = self.uc.copy()
         WE = np.diag([1.0, 0.0, 1.0, 1.0, 1.0, 1.0]) / np.array([1e3, 1e3, 1e3, 1e3, 1e3, 1e4]) ** 2
         scale = np.array([0.05, 0.05, 1.0, 1.0, 1.0, 1.0])
         Wuc = np.diag(1e-4 / scale ** 2)
         Wduc = np.diag(1e-3 / scale ** 2)
-        for _ in range(3):
-            _, _, G, J = (np.asarray(v, float) for v in self.jac(x, uc, self.P))
+        for _ in range(PASSES):
+            G, J = (np.asarray(v, float) for v in self.forces(x, uc, self.P))
             E = target - G.ravel()
             H = Wuc + Wduc + J.T @ WE @ J
             du = np.linalg.solve(H, J.T @ WE @ E - Wuc @ (uc - wp.u))
@@ -293,8 +297,7 @@ class HierarchyController:
         wp = self.ff.at(ur, ax, x[M.index("X")])
         if self.uc is None:
             self.uc = wp.u.copy()
-        _, _, G_ff, _ = (np.asarray(v, float) for v in self.jac(wp.x, wp.u, self.P))
-        G_ff = G_ff.ravel()
+        G_ff = np.array([wp.outputs[k] for k in FORCES])
         ufb = self._mpc(x, wp, G_ff, t, h) if self.kind == "mpc" else self._pid(x, t, h)
         self.ufb = ufb
         target = G_ff.copy()
@@ -349,27 +352,54 @@ def run(spec: Spec, experiment: str | Experiment, controller: Kind,
     R.append(exp.reference(T[-1])[0])
     Xa, Ua = np.array(X).T, np.array(U).T
     outputs = {k: np.array([y[k] for y in Y]) for k in Y[0]}
-    out = Run(exp.name, controller, np.array(T), {s: Xa[j] for j, s in enumerate(M.states)},
+    out = Run(exp.name, controller, spec, np.array(T), {s: Xa[j] for j, s in enumerate(M.states)},
               {c: Ua[j] for j, c in enumerate(M.controls)}, outputs, np.array(R), energy,
               step_seconds=seconds)
     out.metrics = metrics(out, exp)
     return out
 
 
-def metrics(r: Run, exp: Experiment) -> dict[str, float]:
+def metrics(r: Run, exp: Experiment) -> dict[str, Any]:
     """RMS speed error, energy, attitude, load ratio and speed dip: the paper's findings' measures."""
     du = r.states["u"] - r.reference
-    m = {"rms_speed_error": float(np.sqrt(np.mean(du ** 2))), "energy": r.energy,
-         "max_abs_roll": float(np.max(np.abs(r.states["phi"]))),
-         "max_abs_pitch": float(np.max(np.abs(r.states["theta"]))),
-         "real_time_factor": exp.period / float(np.median(r.step_seconds)),
-         "final_speed": float(r.states["u"][-1])}
+    settled = r.time >= 2.0
+    m: dict[str, Any] = {
+        "rms_speed_error": float(np.sqrt(np.mean(du ** 2))), "energy": r.energy,
+        "max_abs_roll": float(np.max(np.abs(r.states["phi"]))),
+        "max_abs_pitch": float(np.max(np.abs(r.states["theta"]))),
+        # After the first 2 s (Case 1 starts nose-down in the snow at rest).
+        "max_abs_roll_after_2s": float(np.max(np.abs(r.states["phi"][settled]))),
+        "max_abs_pitch_after_2s": float(np.max(np.abs(r.states["theta"][settled]))),
+        "real_time_factor": exp.period / float(np.median(r.step_seconds)),
+        "final_speed": float(r.states["u"][-1]),
+        "bounds_violated": bounds_violated(r),
+    }
     soft = r.outputs["soft"] > 0.5
     if soft.any() and (~soft).any():
-        m["load_ratio_hard"] = float(np.mean(r.outputs["load_ratio"][~soft]))
+        m["load_ratio_hard"] = float(np.max(np.abs(r.outputs["load_ratio"][~soft])))
         late = soft & (r.time > r.time[np.argmax(soft)] + 1.0)
         m["load_ratio_soft"] = float(np.mean(r.outputs["load_ratio"][late]))
-        m["fan_hard"] = float(np.max(r.outputs["fan"][~soft]))
+        m["fan_hard"] = float(np.mean(r.outputs["fan"][~soft]))
         m["fan_soft"] = float(np.mean(r.outputs["fan"][late]))
         m["speed_dip"] = float(np.max(r.reference[soft] - r.states["u"][soft]))
     return m
+
+
+#: Slack on a bound before the flight counts as violating it (relative to the bound's range).
+BOUND_TOLERANCE = 1e-6
+
+
+def bounds_violated(r: Run) -> list[str]:
+    """The spec's state and control bounds the flight leaves, by name (empty: all held)."""
+    ph = r.spec.resolved_phase(0)
+    out = []
+    for group, values in (("states", r.states), ("controls", r.controls)):
+        items = ph.states if group == "states" else ph.controls
+        for name, v in values.items():
+            lo, hi = items[name].lower, items[name].upper
+            lo = -np.inf if lo is None else float(lo)
+            hi = np.inf if hi is None else float(hi)
+            slack = BOUND_TOLERANCE * (hi - lo if np.isfinite(hi - lo) else 1.0)
+            if np.min(v) < lo - slack or np.max(v) > hi + slack:
+                out.append(f"{group}.{name}")
+    return out

@@ -1,0 +1,76 @@
+"""The STACV experiments of the paper (section 4) under its three controllers, on the full
+nonlinear plant: the paper's findings as measured assertions.
+
+Case 1 (acceleration, soft terrain 0 -> 2.5 m/s in 5 s, then hold): the hierarchy (MPC) tracks
+the speed best, the optimal-power module alone (OPT) uses the least energy but does not follow
+the reference, roll and pitch stay near zero under MPC.  Case 2 (joint road, 1 m/s, hard road
+then soft terrain from x = 3 m, i.e. t = 3 s): on the hard road the cushion carries almost no
+load, after the change the fan runs and the cushion takes part of the load, and MPC keeps the
+speed with a smaller dip than PID."""
+
+from __future__ import annotations
+
+import pytest
+
+from problems import library
+from solvers.closed_loop import stacv
+
+SPEC = library.get("stacv")
+CONTROLLERS = ("mpc", "pid", "opt")
+
+
+@pytest.fixture(scope="module")
+def case1():
+    return {c: stacv.run(SPEC, "acceleration", c) for c in CONTROLLERS}
+
+
+@pytest.fixture(scope="module")
+def case2():
+    return {c: stacv.run(SPEC, "joint-road", c) for c in CONTROLLERS}
+
+
+def test_case1_mpc_tracks_the_speed_best(case1):
+    rms = {c: r.metrics["rms_speed_error"] for c, r in case1.items()}
+    assert rms["mpc"] < rms["pid"] and rms["mpc"] < rms["opt"], rms
+    assert case1["mpc"].metrics["final_speed"] == pytest.approx(2.5, abs=0.01)
+
+
+def test_case1_opt_uses_the_least_energy_and_does_not_follow(case1):
+    energy = {c: r.metrics["energy"] for c, r in case1.items()}
+    assert energy["opt"] < energy["mpc"] and energy["opt"] < energy["pid"], energy
+    assert case1["opt"].metrics["rms_speed_error"] > 0.5
+    assert case1["opt"].metrics["final_speed"] < 2.0
+
+
+def test_case1_mpc_keeps_roll_and_pitch_near_zero(case1):
+    m = case1["mpc"].metrics
+    # The run starts at rest nose-down in the snow (pitch 0.078 rad); the cushion levels it.  After
+    # 2 s: roll within 0.3 deg, pitch within 1.7 deg (its largest, some 1.1 deg, where the ramp ends).
+    assert m["max_abs_roll_after_2s"] < 0.005 and m["max_abs_pitch_after_2s"] < 0.03, m
+
+
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_every_flight_holds_the_spec_bounds(name, request):
+    for c, r in request.getfixturevalue(name).items():
+        assert r.metrics["bounds_violated"] == [], (c, r.metrics["bounds_violated"])
+
+
+def test_case2_hard_road_no_cushion_then_the_fan_starts(case2):
+    for c, r in case2.items():
+        m = r.metrics
+        assert m["load_ratio_hard"] < 0.02, (c, m)
+        assert 0.5 < m["load_ratio_soft"] < 0.95, (c, m)
+        assert m["fan_soft"] > 100, (c, m)
+    # The hierarchy and OPT leave the fan (nearly) off on the hard road.  PID does not: its integral
+    # pitch loop asks the chambers for a few pascals against the hard road's huge leak (mean fan
+    # speed there above the soft terrain's), though they carry only ~1 % of the load.
+    for c in ("mpc", "opt"):
+        m = case2[c].metrics
+        assert m["fan_hard"] < 0.25 * m["fan_soft"], (c, m)
+
+
+def test_case2_mpc_keeps_the_speed_with_a_smaller_dip_than_pid(case2):
+    dip = {c: r.metrics["speed_dip"] for c, r in case2.items()}
+    assert dip["mpc"] < dip["pid"], dip
+    assert case2["mpc"].metrics["rms_speed_error"] < case2["pid"].metrics["rms_speed_error"]
+    assert case2["mpc"].metrics["final_speed"] == pytest.approx(1.0, abs=0.01)
