@@ -74,3 +74,18 @@ def test_case2_mpc_keeps_the_speed_with_a_smaller_dip_than_pid(case2):
     assert dip["mpc"] < dip["pid"], dip
     assert case2["mpc"].metrics["rms_speed_error"] < case2["pid"].metrics["rms_speed_error"]
     assert case2["mpc"].metrics["final_speed"] == pytest.approx(1.0, abs=0.01)
+
+
+def test_the_spec_solves_a_short_open_loop_problem():
+    """The library spec as an ordinary OCP: from rest in the snow to 0.2 m/s in 0.5 s with the least
+    energy and level attitude, one mesh (the refinement of this stiff model is slow: left out)."""
+    from solvers import solve
+
+    sol = solve(SPEC, {"horizon": 0.5, "u_final": 0.2}, {"search.strategy": "local", "mesh.max_iterations": 1})
+    assert sol.status in ("optimal", "acceptable"), sol.message
+    ps = sol.phases[0]
+    assert ps.states["u"][-1] == pytest.approx(0.2, abs=1e-6)
+    # The collocated flight agrees with its CVODES re-simulation.
+    assert sol.verification.resimulated_terminal_error < 0.02
+    # It lifts the nose with the front chambers (the vehicle starts nose-down, pitch 0.078 rad).
+    assert max(ps.controls["P1"]) > 1.0 and ps.states["theta"][-1] < 0.05

@@ -1,0 +1,97 @@
+"""The STACV experiments (Ma et al., section 4) under MPC (the hierarchy), PID and OPT: the figures of
+merit and each run's real-time factor, in one command.
+
+    python bench/stacv.py                          # prints the table
+    python bench/stacv.py --update BENCHMARKS.md   # also rewrites its '## Closed loop: STACV' section
+
+Each of the six runs is one call of ``solvers.closed_loop.stacv.run`` on the full nonlinear plant
+(``problems/library/stacv.yaml``, CVODES over each 0.05 s period).  The real-time factor is the
+period over the median time the controller took for one step (the plant's integration left out:
+it stands for the real vehicle); > 1 is faster than real time.  The findings' figures are the same
+the tests assert (tests/solvers/test_stacv.py); the times depend on the machine and its load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from problems import library  # noqa: E402
+from solvers.closed_loop import stacv  # noqa: E402
+
+from sections import write_section  # noqa: E402
+
+SECTION = "## Closed loop: STACV"
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = " / ".join(f"{v:.1f}" for v in os.getloadavg())
+    return (f"{cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}; load average {load} "
+            "(1/5/15 min) when the run started")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--update", type=Path, help="rewrite this file's '## Closed loop: STACV' section")
+    args = ap.parse_args()
+    header = machine()
+    spec = library.get("stacv")
+    rows = []
+    for exp in ("acceleration", "joint-road"):
+        for c in ("mpc", "pid", "opt"):
+            started = time.perf_counter()
+            r = stacv.run(spec, exp, c)
+            wall = time.perf_counter() - started
+            m = r.metrics
+            rows.append((exp, c, r, m, wall))
+            print(exp, c, f"{wall:.1f} s", {k: v for k, v in m.items()}, flush=True)
+    lines = [
+        SECTION, "",
+        f"`python bench/stacv.py` on {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC: {header}.",
+        "",
+        "The paper's two experiments (Ma, He, Xie, Yu & Luo, section 4) on the reduced STACV model "
+        "(`problems/library/stacv.yaml`, assumed prototype parameters, Wong's snow as the soft terrain) "
+        "under the hierarchy (MPC), PID feedback on the same feedforward and distribution, and the "
+        "optimal-power module alone (OPT); `solvers/closed_loop/stacv.py`.  Case 1 *acceleration*: soft "
+        "terrain, 0 to 2.5 m/s in 5 s, held to 10 s.  Case 2 *joint road*: 1 m/s, hard road until "
+        "x = 3 m (t = 3 s), then soft, to 8 s.  Period 0.05 s.  *dip*: largest speed shortfall on the soft "
+        "part; *load hard/soft*: cushion share of the weight on the hard road (max) and from 1 s after "
+        "the change (mean); *fan hard/soft*: mean fan speed there [rad/s]; *RTF*: real-time factor, the "
+        "period over the controller's median step (plant integration not counted); *wall*: the whole "
+        "run with the plant.",
+        "",
+        "| case | controller | RMS speed error [m/s] | energy [kJ] | max roll / pitch after 2 s [rad] "
+        "| dip [m/s] | load hard / soft | fan hard / soft | bounds | RTF | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for exp, c, r, m, wall in rows:
+        dip = f"{m['speed_dip']:.4f}" if "speed_dip" in m else "-"
+        load = f"{m['load_ratio_hard']:.3f} / {m['load_ratio_soft']:.3f}" if "load_ratio_hard" in m else "-"
+        fan = f"{m['fan_hard']:.0f} / {m['fan_soft']:.0f}" if "fan_hard" in m else "-"
+        bounds = "held" if not m["bounds_violated"] else ", ".join(m["bounds_violated"])
+        lines.append(f"| {exp} | {c.upper()} | {m['rms_speed_error']:.4f} | {m['energy'] / 1000:.1f} | "
+                     f"{m['max_abs_roll_after_2s']:.4f} / {m['max_abs_pitch_after_2s']:.4f} | {dip} | {load} | "
+                     f"{fan} | {bounds} | {m['real_time_factor']:.1f} | {wall:.1f} |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.update:
+        write_section(args.update, text)
+
+
+if __name__ == "__main__":
+    main()
