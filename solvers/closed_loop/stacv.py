@@ -144,11 +144,18 @@ class _Feedforward:
         self.model, self.P = model, P
         self.op = OptimalPower(model)
         self.last: WorkingPoint | None = None
+        self.key: tuple[float, ...] | None = None
+        self.x_soft = float(P[model.parameters.index("x_soft")])
 
     def at(self, speed: float, ax: float, X: float) -> WorkingPoint:
+        """The working point; the last one again when the NLP's data did not change (the position
+        enters only through the terrain blend of the spec, 0.5 (1 + tanh((X - x_soft)/0.05)))."""
+        key = (max(speed, 0.0), ax, round(float(np.tanh((X - self.x_soft) / 0.05)), 9))
+        if self.last is not None and key == self.key:
+            return self.last
         wp = self.op.solve(self.P, max(speed, 0.0), ax, X, warm=self.last)
         if wp.status == "optimal":
-            self.last = wp
+            self.last, self.key = wp, key
         return wp
 
 
