@@ -21,6 +21,11 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+# The controllers' matrices are 6x6 to 60x60: BLAS threads only contend (on the shared 2-core machine
+# scipy's expm of the 14x14 discretisation took 15 ms threaded, 0.25 ms on one thread).  Set before
+# NumPy loads.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from problems import library  # noqa: E402
@@ -73,7 +78,8 @@ def main() -> None:
         "part; *load hard/soft*: cushion share of the weight on the hard road (max) and from 1 s after "
         "the change (mean); *fan hard/soft*: mean fan speed there [rad/s]; *RTF*: real-time factor, the "
         "period over the controller's median step (plant integration not counted); *wall*: the whole "
-        "run with the plant.",
+        "run with the plant.  BLAS on one thread (`OPENBLAS_NUM_THREADS=1`, set by the script: the "
+        "matrices are small, threads only contend on a loaded machine).",
         "",
         "| case | controller | RMS speed error [m/s] | energy [kJ] | max roll / pitch after 2 s [rad] "
         "| dip [m/s] | load hard / soft | fan hard / soft | bounds | RTF | wall [s] |",

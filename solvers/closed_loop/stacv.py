@@ -8,9 +8,13 @@ the terrain switching with the vehicle's position where the experiment says (``x
 - **OPT** (section 3.2 alone): every period the static optimal-power NLP
   (:mod:`.stacv_power`) at the *reference* (speed, acceleration and the terrain at the
   reference position) gives u_c; no measurement is used.
-- **MPC** (the hierarchy, sections 3.2-3.4): the same feedforward u_c^FF and its generalized
-  forces u^FF (eq. 27); a feedback MPC on the model linearised about the working point (eq.
-  30; re-linearised each period about the current working point) whose inputs are the
+- **MPC** (the hierarchy, sections 3.2-3.4): the same feedforward u_c^FF (at the reference speed
+  and acceleration, on the terrain under the vehicle) and its generalized forces u^FF (eq. 27);
+  a feedback MPC on the model linearised each period at the measured state with the last
+  controls (the paper's MPC principle (4), "another current prediction model at k+1"; the
+  feedforward's forces enter the prediction as a known input offset), made offset-free by a
+  constant disturbance on the predicted states estimated from the one-step prediction error
+  (in the spirit of the EKF-based MPC of Lee & Ricker the paper cites), whose inputs are the
   generalized-force corrections u^FB = [Fx, Mz, Mx,c, My,c] (eq. 32 with F_y,FB = 0: no
   steering here, and F_z,FB,c = 0 as the paper sets), with the paper's cost (eq. 36: weights on
   the output errors [u, v, roll, pitch, yaw rate] against the reference of eq. 35, on the
@@ -129,9 +133,9 @@ class Plant:
         return xn, float(res["qf"])
 
 
-def equilibrium(model: StacvModel, P: np.ndarray, speed: float = 0.0, soft: bool = True) -> np.ndarray:
-    """The state at rest (or rolling at ``speed`` with the least-power controls) on the given terrain:
-    bounce, pitch and roll from the optimal-power NLP with the cushion off (at rest) or on."""
+def equilibrium(model: StacvModel, P: np.ndarray, speed: float = 0.0) -> np.ndarray:
+    """The state at rest (or rolling at ``speed`` with the least-power controls) on the terrain of
+    ``P``: bounce, pitch and roll from the optimal-power NLP, the cushion off at rest."""
     op = OptimalPower(model)
     wp = op.solve(P, speed, 0.0, X=0.0, cushion=speed > 0)
     return wp.x
@@ -195,7 +199,7 @@ class HierarchyController:
         self.gain = float(w.get("estimator_gain", 0.5))
 
     # --------------------------------------------------------------- the MPC
-    def _mpc(self, x: np.ndarray, wp: WorkingPoint, G_ff: np.ndarray, t: float, h: float) -> np.ndarray:
+    def _mpc(self, x: np.ndarray, G_ff: np.ndarray, t: float, h: float) -> np.ndarray:
         """u^FB by the QP of eq. 36 on the model linearised at this period's point (the paper's MPC
         principle (4): a new prediction model every step): the measured state with the last
         controls, the feedforward's force target G^FF entering as a known input offset."""
@@ -305,7 +309,7 @@ class HierarchyController:
         if self.uc is None:
             self.uc = wp.u.copy()
         G_ff = np.array([wp.outputs[k] for k in FORCES])
-        ufb = self._mpc(x, wp, G_ff, t, h) if self.kind == "mpc" else self._pid(x, t, h)
+        ufb = self._mpc(x, G_ff, t, h) if self.kind == "mpc" else self._pid(x, t, h)
         self.ufb = ufb
         target = G_ff.copy()
         for k, name in enumerate(FB):
@@ -334,7 +338,7 @@ def run(spec: Spec, experiment: str | Experiment, controller: Kind,
     P = M.p({"x_soft": exp.x_soft})
     # The initial state: at rest on the soft terrain, or rolling on the hard road at u0.
     P0 = M.p({"x_soft": -100.0 if exp.start_soft else 100.0})
-    x = equilibrium(M, P0, exp.u0, exp.start_soft)
+    x = equilibrium(M, P0, exp.u0)
     plant = Plant(M, P, exp.period)
     ctl: Any = OptController(M, P, exp) if controller == "opt" else HierarchyController(controller, M, P, exp)
     n = int(round(exp.duration / exp.period))
