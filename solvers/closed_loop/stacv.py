@@ -57,10 +57,11 @@ PASSES = 3
 #: The prediction model's states (eq. 31 without the dropped unsprung masses).
 MPC_STATES = ("u", "v", "r", "phi", "p", "theta", "q", "zb", "w")
 
-#: PID gains [force per unit error; per unit error-second; per unit error-rate]: speed (N per
-#: m/s), yaw rate, roll and pitch (N m per rad): chosen for a closed-loop speed time constant of
-#: about 0.5 s with the 1200 kg vehicle (kp ~ m/0.5) and well-damped attitude loops
-#: (kp ~ I w^2, kd ~ 2 I w at w ~ 6 rad/s with the chamber moments' stiffness).
+#: PID gains (kp, ki, kd) per loop, error -> generalized force: speed [N per m/s], yaw rate [N m per
+#: rad/s], roll and pitch [N m per rad].  Speed: kp = m / 0.5 s (a closed-loop time constant of about
+#: 0.5 s for the 1200 kg vehicle), ki = kp / 2 s.  Yaw rate: kp = Izz / 1 s.  Roll and pitch: kp = I w^2
+#: and kd = 2 zeta I w at w = 6 rad/s (zeta 0.7 in roll, 0.9 in pitch), ki = kp / 6 s and kp / 5 s.
+#: Hand-chosen once from those rules, not tuned against the MPC.
 PID_GAINS = {"u": (2400.0, 1200.0, 0.0), "r": (1300.0, 0.0, 0.0),
              "phi": (12000.0, 2000.0, 3000.0), "theta": (40000.0, 8000.0, 12000.0)}
 
@@ -172,6 +173,10 @@ class HierarchyController:
         self.ff = _Feedforward(model, P)
         M = model
         w = dict(weights or {})
+        # Eq. 36's weights (squared in the cost), by hand: outputs [u, v, roll, pitch, yaw rate],
+        # increments and controls [Fx, Mz, Mx,c, My,c].  The speed weight was raised (from 3e3) and the
+        # Fx increment and control weights lowered after a first Case 2 run lost to the PID on the
+        # speed dip; the change that decided it was the linearisation at the measured state.
         self.Wy = np.diag(w.get("outputs", [1e5, 300.0, 3e4, 3e4, 300.0]))
         self.Wdu = np.diag(w.get("increments", [1e-5, 1e-3, 1e-3, 1e-4]))
         self.Wu = np.diag(w.get("controls", [1e-6, 1e-4, 1e-4, 1e-5]))

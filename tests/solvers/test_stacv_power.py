@@ -32,7 +32,8 @@ def test_soft_terrain_the_cushion_takes_part_of_the_load():
     assert wp.status == "optimal"
     assert 0.5 < wp.outputs["load_ratio"] < 0.95
     assert wp.outputs["Nc"] > 0 and wp.outputs["Nq"] > 0 and wp.outputs["fan"] > 100
-    # Without the cushion IPOPT finds no quasi-steady 1 m/s from any start: the guide wheel sinks some
+    # Without the cushion IPOPT declares a quasi-steady 1 m/s locally infeasible from every start (as
+    # at 0.2 and 0.5 m/s): the guide wheel sinks some
     # 35 cm and the resistance exceeds what the tracks can pull (the paper: no motion at low lift).
     assert OP.solve(SOFT, 1.0, cushion=False).status == "failed"
 
