@@ -93,6 +93,28 @@ def main() -> None:
         lines.append(f"| {exp} | {c.upper()} | {m['rms_speed_error']:.4f} | {m['energy'] / 1000:.1f} | "
                      f"{m['max_abs_roll_after_2s']:.4f} / {m['max_abs_pitch_after_2s']:.4f} | {dip} | {load} | "
                      f"{fan} | {bounds} | {m['real_time_factor']:.1f} | {wall:.1f} |")
+    by = {(exp, c): m for exp, c, _r, m, _w in rows}
+    a, j = (lambda c: by[("acceleration", c)]), (lambda c: by[("joint-road", c)])
+    lines += [
+        "",
+        "Against the paper's findings (the same comparisons tests/solvers/test_stacv.py asserts): Case 1, "
+        f"MPC's RMS speed error is {a('mpc')['rms_speed_error'] / a('pid')['rms_speed_error']:.2f} of PID's and "
+        f"{a('mpc')['rms_speed_error'] / a('opt')['rms_speed_error']:.3f} of OPT's; OPT uses "
+        f"{a('opt')['energy'] / a('mpc')['energy']:.2f} of MPC's energy and ends at "
+        f"{a('opt')['final_speed']:.2f} m/s instead of 2.5; after 2 s MPC holds roll within "
+        f"{a('mpc')['max_abs_roll_after_2s']:.4f} rad and pitch within {a('mpc')['max_abs_pitch_after_2s']:.4f} rad "
+        f"(PID: {a('pid')['max_abs_pitch_after_2s']:.4f} rad in pitch, so here "
+        f"{'PID' if a('pid')['max_abs_pitch_after_2s'] < a('mpc')['max_abs_pitch_after_2s'] else 'MPC'} "
+        "holds pitch better). "
+        f"Case 2, on the hard road the cushion carries at most {max(j(c)['load_ratio_hard'] for c in ('mpc', 'pid', 'opt')):.3f} "
+        f"of the weight, on the soft terrain {j('mpc')['load_ratio_soft']:.3f}; MPC's largest speed shortfall is "
+        f"{j('mpc')['speed_dip']:.4f} m/s against PID's {j('pid')['speed_dip']:.4f} m/s.  Mean fan speed on the "
+        "hard road over that on the soft terrain: "
+        + ", ".join(f"{c.upper()} {j(c)['fan_hard'] / j(c)['fan_soft']:.2f}" for c in ("mpc", "pid", "opt"))
+        + " (a PID above 1: its integral pitch loop asks the chambers for a few pascals against the open "
+        "skirt's leak).  OPT, without feedback, does not hold the speed in Case 2 either (final "
+        f"{j('opt')['final_speed']:.2f} m/s), hence its larger energy there.",
+    ]
     text = "\n".join(lines) + "\n"
     print(text)
     if args.update:
