@@ -161,6 +161,19 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
             errs = [phase_errors(pm.node, meshes[i], snaps[i], statics(tr, res, scales), np.asarray(P),
                                  classify=it < opts.mesh.max_iterations, memo=memos[i], kinks=pm.kinks)
                     for i, pm in enumerate(model.phases)]
+            broken = _not_finite(sol, model, errs) if sol.solved else None
+            if broken is not None:
+                # the estimate is meaningless where a function is not finite: the mesh's trajectory,
+                # said to be unrefined, and where the model left its domain
+                sol.diagnostics.append(broken)
+                history.append(MeshIteration(
+                    iteration=it, intervals=sum(m.intervals for m in meshes), points=sum(m.nodes for m in meshes),
+                    nlp_variables=tr.nw, nlp_iterations=res.iterations, max_error=None, objective=sol.objective,
+                    seconds=built + res.seconds + time.perf_counter() - t_mesh, status=res.return_status))
+                timing["mesh"] += time.perf_counter() - t_mesh
+                best, kept, kept_errors, limited = sol, (tr, res, meshes), None, False
+                stop = f"mesh {it} not refined: {broken['message']}"
+                break
             max_err = max(float(e.dynamics.max()) for e in errs)
             max_ratio = max(float(e.ratio.max()) for e in errs)
             # (a violation between nodes asks for a split there, which moves the optimum little)
@@ -239,6 +252,26 @@ def solve_collocation(spec: Spec, parameters: dict[str, float] | None, opts: Opt
     best.problem = ProblemInfo(name=spec.name, spec_hash=cache.spec_hash(spec), parameters=env_params(spec, env),
                                options=opts.model_dump(mode="json"))
     return best
+
+
+def _not_finite(sol: Solution, model: Model, errors: list[IntervalErrors]) -> dict[str, Any] | None:
+    """A diagnostic for the first interval where a function of the model is not finite between the
+    nodes (the solve's values at the nodes are finite: an expression leaves its domain in between), or
+    None."""
+    for ph, pm, e in zip(sol.phases, model.phases, errors):
+        if not e.nonfinite:
+            continue
+        k, (what, row) = next(iter(e.nonfinite.items()))
+        names = {"dynamics": [f"dynamics.{x}" for x in pm.states], "path": [f"path.{n}" for n in pm.spec_path]}
+        item = names.get(what, [])[row] if row < len(names.get(what, [])) else what
+        a, b = ph.mesh.breaks[k], ph.mesh.breaks[k + 1]
+        return {"kind": "not_finite", "phase": ph.name, "item": item, "interval": [a, b],
+                "intervals": len(e.nonfinite),
+                "message": f"in phase {ph.name} {item} is not finite between the nodes of [{a:.6g}, {b:.6g}]"
+                           f"{f' (and in {len(e.nonfinite) - 1} more intervals)' if len(e.nonfinite) > 1 else ''}: "
+                           f"an expression leaves its domain there (a square root or logarithm of a negative, "
+                           f"a division by zero); bound its argument with a path constraint or guard it"}
+    return None
 
 
 def _overshoots(sol: Solution, errors: list[IntervalErrors]) -> list[dict[str, Any]]:

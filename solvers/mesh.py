@@ -93,6 +93,10 @@ class IntervalErrors:
     control_smooth: np.ndarray
     #: per interval: where in it (0 .. 1) an argument of a table crosses one of the table's kinks
     crossings: list[list[float]] = field(default_factory=list)
+    #: per interval whose estimate is not finite: the first function that is not finite between its
+    #: nodes, as (``"dynamics"`` | ``"path"`` | ``"integrand"``, its row): an expression that leaves
+    #: its domain there (the square root of a pressure that dips below zero)
+    nonfinite: dict[int, tuple[str, int]] = field(default_factory=dict)
 
 
 @dataclass
@@ -136,6 +140,7 @@ def phase_errors(node: ca.Function, mesh: PhaseMesh, snap: PhaseSnapshot, S: np.
     fr = np.asarray(mesh.fractions, float)
     pts = np.asarray(mesh.points, int)
     crossings: list[list[float]] = [[] for _ in range(K)]
+    nonfinite: dict[int, tuple[str, int]] = {}
     tol_min = float(np.min(snap.tolerances)) if snap.tolerances.size else 1.0
     tol_path = snap.path_tolerance or tol_min
     nx, nu = snap.X.shape[0], snap.U.shape[0]
@@ -152,6 +157,11 @@ def phase_errors(node: ca.Function, mesh: PhaseMesh, snap: PhaseSnapshot, S: np.
         F, G, Q = node.map(m * J)(Xh[:, :, :m].reshape(nx, J * m), Uh.reshape(nu, J * m), T.reshape(1, J * m),
                                   snap.t0, snap.tf, S, P)
         F, G, Q = np.asarray(F), np.asarray(G), np.asarray(Q)
+        for label, values in (("dynamics", F), ("path", G), ("integrand", Q)):
+            if values.size:
+                rows, cols = np.nonzero(~np.isfinite(values.reshape(-1, J, m)).all(axis=2))
+                for row, col in zip(rows, cols):
+                    nonfinite.setdefault(int(ks[col]), (label, int(row)))
         h = (snap.tf - snap.t0) * (b - a) / 2  # J
         integrated = Xh[:, :, :1] + h[None, :, None] * (F.reshape(-1, J, m) @ integration_matrix(m).T)
         scale = 1.0 + np.max(np.abs(Xh), axis=2, keepdims=True)  # nx x J x 1
@@ -203,7 +213,8 @@ def phase_errors(node: ca.Function, mesh: PhaseMesh, snap: PhaseSnapshot, S: np.
                 smooth[k] = decays(snap.X[:, offsets[k]:offsets[k] + n + 1], n)
                 if ctrl[k] > 1.0 and nu:
                     ctrl_smooth[k] = decays(snap.U[:, offsets[k]:offsets[k] + n], n - 1, radau.lgr(n)[0])
-    return IntervalErrors(ratio, dyn, pth, by_path, smooth, ctrl, worst, overshoot, ctrl_smooth, crossings)
+    return IntervalErrors(ratio, dyn, pth, by_path, smooth, ctrl, worst, overshoot, ctrl_smooth, crossings,
+                          dict(sorted(nonfinite.items())))
 
 
 #: samples per interval degree where table arguments are followed for crossings of their kinks

@@ -45,3 +45,14 @@ def test_wall_time_limit_stops_a_long_solve(solve_cli, limit):
     sol = solve_cli("bunt", "--option", f"limits.wall_time={limit}", "--option", "mesh.tolerance=1e-9", expect=1)
     assert sol.status == "limit"
     assert sol.timing["total"] < 10
+
+
+def test_a_function_not_finite_between_nodes_is_named_not_a_crash(solve_cli, spec_file):
+    """sqrt(u) with u in [0, 1] jumping inside an interval: the control polynomial dips below zero
+    between the nodes, so the mesh error there is NaN.  The mesh's solution comes back, said to be
+    unrefined, with the function and the interval named (it once raised from math.ceil(NaN))."""
+    sol = solve_cli(spec_file("sqrt-of-a-jumping-control"), "--option", "limits.wall_time=60")
+    assert sol.status == "acceptable" and sol.objective < -1.0
+    (d,) = [x for x in _diag(sol, "not_finite") if "interval" in x]
+    assert d["item"] == "dynamics.x" and d["phase"] == "main" and d["interval"][0] <= 1.07 <= d["interval"][1]
+    assert "not refined" in sol.message and "dynamics.x" in sol.message
