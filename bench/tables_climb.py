@@ -121,18 +121,7 @@ def rockit_hand_written() -> dict:
     ocp.set_initial(alpha, 0.0)
     ocp.subject_to(100 <= (ocp.T <= 800))
     ocp.add_objective(ocp.T / 300.0)
-    ocp.solver("ipopt", {"ipopt": dict(IPOPT), "print_time": False, "error_on_fail": False})
-    ocp.method(rockit.DirectCollocation(N=K, M=1, degree=N_POINTS, scheme="radau"))
-    try:
-        sol = ocp.solve()
-    except RuntimeError:  # IPOPT did not converge: report where it stopped
-        sol = ocp.non_converged_solution
-    wall = time.perf_counter() - t0
-    st = sol.stats
-    return {"problem": PROBLEM, "tool": f"rockit, hand-written CasADi ({K} x {N_POINTS})", "wall": wall,
-            "tf": float(sol.value(ocp.T)),
-            "status": st.get("return_status"), "points": N_POINTS * K, "meshes": 1,
-            "iterations": int(st.get("iter_count", 0)), "error": None}
+    return _rockit_solve(ocp, rockit, PROBLEM, t0)
 
 
 def rockit_dymos() -> dict:
@@ -194,6 +183,11 @@ def rockit_dymos() -> dict:
     ocp.set_initial(alpha, 0.0)
     ocp.subject_to(50 <= (ocp.T <= 400))
     ocp.add_objective(ocp.T / 350.0)
+    return _rockit_solve(ocp, rockit, DYMOS, t0)
+
+
+def _rockit_solve(ocp, rockit, problem: str, t0: float) -> dict:
+    """Solve a rockit climb on the fixed grid, IPOPT as costate sets it, and its row."""
     ocp.solver("ipopt", {"ipopt": dict(IPOPT), "print_time": False, "error_on_fail": False})
     ocp.method(rockit.DirectCollocation(N=K, M=1, degree=N_POINTS, scheme="radau"))
     try:
@@ -202,7 +196,7 @@ def rockit_dymos() -> dict:
         sol = ocp.non_converged_solution
     wall = time.perf_counter() - t0
     st = sol.stats
-    return {"problem": DYMOS, "tool": f"rockit, hand-written CasADi ({K} x {N_POINTS})", "wall": wall,
+    return {"problem": problem, "tool": f"rockit, hand-written CasADi ({K} x {N_POINTS})", "wall": wall,
             "tf": float(sol.value(ocp.T)), "status": st.get("return_status"), "points": N_POINTS * K,
             "meshes": 1, "iterations": int(st.get("iter_count", 0)), "error": None}
 

@@ -38,7 +38,7 @@ from ..workers.executor import Executor
 from ..workers.factory import make_executor
 from .deps import RateLimiter, Runtime
 from .guard import RequestGuard
-from .media import YamlBodies
+from .media import YamlBodies, replayed
 from .sse import Watches
 from .responses import error_response, problem_response, validation_items
 from .routes import jobs, specs, sweeps, system, viewer
@@ -116,17 +116,7 @@ class BodyLimit:
             chunks.append(chunk)
             if not message.get("more_body", False):
                 break
-        body = b"".join(chunks)
-        sent = False
-
-        async def replay() -> Message:
-            nonlocal sent
-            if not sent:
-                sent = True
-                return {"type": "http.request", "body": body, "more_body": False}
-            return await receive()
-
-        await self.app(scope, replay, send)
+        await self.app(scope, replayed(b"".join(chunks), receive), send)
 
     async def _refuse(self, scope: Scope, receive: Receive, send: Send) -> None:
         response = problem_response(413, "Content too large", f"the body has more than {self.limit} bytes",

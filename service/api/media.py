@@ -97,13 +97,19 @@ class YamlBodies:
         body = json.dumps(data, separators=(",", ":"), allow_nan=True, default=str).encode()  # (YAML dates as text)
         headers = [(k, v) for k, v in headers if k not in (b"content-type", b"content-length", b"transfer-encoding")]
         headers += [(b"content-type", JSON.encode()), (b"content-length", str(len(body)).encode())]
-        sent = False
+        await self.app({**scope, "headers": headers}, replayed(body, receive), send)
 
-        async def replay() -> Message:
-            nonlocal sent
-            if not sent:
-                sent = True
-                return {"type": "http.request", "body": body, "more_body": False}
-            return await receive()
 
-        await self.app({**scope, "headers": headers}, replay, send)
+def replayed(body: bytes, receive: Receive) -> Receive:
+    """A ``receive`` that gives ``body`` (read already by a middleware) as the whole request, then
+    whatever ``receive`` gives (the disconnect)."""
+    sent = False
+
+    async def replay() -> Message:
+        nonlocal sent
+        if not sent:
+            sent = True
+            return {"type": "http.request", "body": body, "more_body": False}
+        return await receive()
+
+    return replay

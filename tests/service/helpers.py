@@ -124,6 +124,13 @@ def server_pool(data_dir: Path) -> Iterator[Callable[..., Server]]:
             s.kill()  # leftovers of the group
 
 
+
+@contextmanager
+def running(data_dir: Path, **kw: Any) -> Iterator[Server]:
+    """A started :class:`Server` (``kw`` as its own), stopped and its process group killed at the end."""
+    with server_pool(data_dir) as make:
+        yield make(**kw).start()
+
 PG_ADMIN = "host=127.0.0.1 port=5432 user=postgres dbname=postgres connect_timeout=3"
 
 

@@ -20,7 +20,7 @@ import yaml
 
 from problems import library
 
-from .helpers import Server, read_events, wait_for
+from .helpers import read_events, running, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEC_FILES = sorted((ROOT / "problems" / "library").glob("*.yaml")) + sorted((ROOT / "tests" / "specs").glob("*.yaml"))
@@ -52,23 +52,15 @@ Yaml12Loader.add_implicit_resolver(
 @pytest.fixture(scope="module")
 def idle(tmp_path_factory: pytest.TempPathFactory):
     """A server without workers: accepted jobs stay queued."""
-    s = Server(tmp_path_factory.mktemp("contract") / "data", workers=0).start()
-    yield s
-    try:
-        s.stop(timeout=20)
-    finally:
-        s.kill()
+    with running(tmp_path_factory.mktemp("contract") / "data", workers=0) as s:
+        yield s
 
 
 @pytest.fixture(scope="module")
 def solving(tmp_path_factory: pytest.TempPathFactory):
     """A server with one worker: a second job waits behind a running one."""
-    s = Server(tmp_path_factory.mktemp("contract-solve") / "data", workers=1).start()
-    yield s
-    try:
-        s.stop(timeout=30)
-    finally:
-        s.kill()
+    with running(tmp_path_factory.mktemp("contract-solve") / "data", workers=1) as s:
+        yield s
 
 
 # ------------------------------------------------------------------ item 3: the schema

@@ -11,17 +11,13 @@ import schemathesis
 from hypothesis import HealthCheck, settings
 from schemathesis import checks
 
-from .helpers import Server
+from .helpers import running
 
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory: pytest.TempPathFactory):
-    s = Server(tmp_path_factory.mktemp("schemathesis") / "data", workers=0).start()
-    yield s
-    try:
-        s.stop(timeout=20)
-    finally:
-        s.kill()
+    with running(tmp_path_factory.mktemp("schemathesis") / "data", workers=0) as s:
+        yield s
 
 
 @pytest.fixture(scope="module")

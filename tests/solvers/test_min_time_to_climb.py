@@ -9,6 +9,16 @@ import pytest
 from problems import library
 
 
+def _assert_verified(spec, sol) -> None:
+    """The verification block clean: the mesh tolerance met, the path held between nodes, the
+    re-simulation at the end, no diagnostic but ringing."""
+    v = sol.verification
+    assert v.max_relative_error <= spec.options.mesh.tolerance
+    assert v.max_path_violation <= 1e-6
+    assert v.resimulated_terminal_error < 1e-5
+    assert not [d for d in sol.diagnostics if d.get("kind") not in ("ringing",)]
+
+
 def test_min_time_to_climb_through_the_cli(solve_cli):
     spec = library.get("min-time-to-climb")
     assert spec.phases[0].guess is None  # no hand-made guess: straight lines between the boundary values
@@ -19,11 +29,7 @@ def test_min_time_to_climb_through_the_cli(solve_cli):
     assert sol.objective == pytest.approx(319.48, abs=0.05)
     for ref in spec.metadata.references:  # GPOPS-II 324.9 s, dymos 321.0 s: within their 2 %
         assert sol.objective == pytest.approx(ref.value, rel=ref.tolerance)
-    v = sol.verification
-    assert v.max_relative_error <= spec.options.mesh.tolerance
-    assert v.max_path_violation <= 1e-6
-    assert v.resimulated_terminal_error < 1e-5
-    assert not [d for d in sol.diagnostics if d.get("kind") not in ("ringing",)]
+    _assert_verified(spec, sol)
     ph = sol.phases[0]
     assert ph.states["h"][-1] == pytest.approx(19994.88, abs=1e-3)
     assert ph.states["v"][-1] == pytest.approx(295.092, abs=1e-4)
@@ -46,11 +52,7 @@ def test_min_time_to_climb_dymos_model_through_the_cli(solve_cli):
     (dymos,) = spec.metadata.references
     assert dymos.value == 321.0 and sol.objective == pytest.approx(dymos.value, rel=dymos.tolerance)
     assert 1.0 < 100 * (sol.objective / 321.0 - 1) < 1.3  # the measured gap the notes give
-    v = sol.verification
-    assert v.max_relative_error <= spec.options.mesh.tolerance
-    assert v.max_path_violation <= 1e-6
-    assert v.resimulated_terminal_error < 1e-5
-    assert not [d for d in sol.diagnostics if d.get("kind") not in ("ringing",)]
+    _assert_verified(spec, sol)
     ph = sol.phases[0]
     assert ph.states["h"][-1] == pytest.approx(20000.0, abs=1e-3)
     assert ph.states["v"][-1] == pytest.approx(295.0719, abs=1e-3)  # Mach 1 at 20 km (dymos: 295.0719)
