@@ -25,6 +25,7 @@ from . import tables as tb
 from .environment import RULE_PHASE, Scope, constant_environment, describe_names, global_kinds
 from .issues import SpecError, SpecIssue, format_path
 from .options import resolve
+from .schema_issues import unknown_field
 from .spec import Spec
 
 ROOT = "closed_loop"
@@ -139,7 +140,7 @@ def _structural(err: ValidationError) -> list[SpecIssue]:
         path = ".".join(filter(None, (ROOT, format_path(loc))))
         msg = e["msg"]
         if e["type"] == "extra_forbidden":
-            msg = "unknown field"
+            msg = unknown_field(tuple(e["loc"]), ClosedLoop)
         elif e["type"] == "finite_number":
             msg = "must be a finite number (not NaN or infinity)"
         elif e["type"].endswith("_type") or e["type"].endswith("_parsing"):
@@ -280,8 +281,9 @@ def validate_case(data: Mapping[str, Any]) -> tuple[Case, Spec, ClosedLoop]:
     try:
         case = Case.model_validate(data)
     except ValidationError as err:
-        raise SpecError([SpecIssue(format_path([p for p in e["loc"] if p != "[key]"]), "unknown field"
-                                   if e["type"] == "extra_forbidden" else e["msg"])
+        raise SpecError([SpecIssue(format_path([p for p in e["loc"] if p != "[key]"]),
+                                   unknown_field(tuple(e["loc"]), Case) if e["type"] == "extra_forbidden"
+                                   else e["msg"])
                          for e in err.errors(include_url=False)]) from None
     try:
         spec = library.get(case.problem)

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Iterator, Mapping
 
 from rapidfuzz import fuzz, process
-from rapidfuzz.distance import OSA
+from rapidfuzz.distance import OSA, Prefix
 
 MAX_LENGTH = 20_000
 MAX_DEPTH = 80
@@ -464,13 +464,18 @@ def suggest(name: str, candidates: Iterable[str]) -> str:
     # Changing every character of a name is no typo ('w' -> 'e'): at most a third, and fewer than all.
     limit = min(max(1, len(name) // 3), len(name) - 1)
     # Case-insensitive optimal-string-alignment distance first (X for x is a typo; a transposition
-    # counts once), then the exact one ('hh' -> 'h', not 'H1'), then the length, then the name.
+    # counts once), then the exact one ('hh' -> 'h', not 'H1'); among equally close names one that
+    # is the name cut or continued at its end ('sinn' -> 'sin', 'sqr' -> 'sqrt': a key doubled or
+    # missed), then the longest common prefix (typos are rarely in the first letters: 'sinn' ->
+    # 'sinh', not 'sign'), then the same length, then the name.
     lowered = [c.lower() for c in pool]
-    near = process.extract(name.lower(), lowered, scorer=OSA.distance, score_cutoff=limit, limit=None)
-    scored = sorted((d, OSA.distance(name, pool[i]), abs(len(pool[i]) - len(name)), pool[i])
+    low = name.lower()
+    near = process.extract(low, lowered, scorer=OSA.distance, score_cutoff=limit, limit=None)
+    scored = sorted((d, OSA.distance(name, pool[i]), not (low.startswith(lowered[i]) or lowered[i].startswith(low)),
+                     -Prefix.similarity(low, lowered[i]), abs(len(pool[i]) - len(name)), pool[i])
                     for _, d, i in near if abs(len(pool[i]) - len(name)) <= limit)
     if scored:
-        return f" (did you mean '{scored[0][3]}'?)"
+        return f" (did you mean '{scored[0][5]}'?)"
     close = process.extractOne(name, pool, scorer=fuzz.ratio, score_cutoff=75)
     return f" (did you mean '{close[0]}'?)" if close else ""
 

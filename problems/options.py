@@ -8,10 +8,11 @@ the solver alike.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Literal, Mapping
+from typing import TYPE_CHECKING, Any, Literal, Mapping, Sequence
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
+from . import expressions as ex
 from .issues import SpecError, SpecIssue, format_path
 
 if TYPE_CHECKING:
@@ -150,9 +151,21 @@ def resolve(spec: "Spec | None", overrides: "Options | Mapping[str, Any] | None"
         return Options.model_validate(apply_dotted(base, dotted(overrides or {})))
     except ValidationError as err:
         raise SpecError([SpecIssue(f"options.{format_path(e['loc'])}" if e["loc"] else "options",
-                                   "unknown option" if e["type"] == "extra_forbidden"
+                                   unknown_option(e["loc"]) if e["type"] == "extra_forbidden"
                                    else e["msg"].removeprefix("Value error, "))
                          for e in err.errors(include_url=False)]) from None
+
+
+def unknown_option(loc: Sequence[Any]) -> str:
+    """"unknown option" for the key at ``loc`` (``("mesh", "tolerence")``), with a "did you mean"
+    among the keys of its group (``mesh.tolerance``)."""
+    model: Any = Options
+    for part in loc[:-1]:
+        field = model.model_fields.get(part) if isinstance(part, str) else None
+        model = field.annotation if field is not None else None
+        if not (isinstance(model, type) and issubclass(model, BaseModel)):
+            return "unknown option"
+    return f"unknown option{ex.suggest(str(loc[-1]), model.model_fields)}" if loc else "unknown option"
 
 
 def dotted(options: Mapping[str, Any], prefix: str = "", depth: int = 0) -> dict[str, Any]:

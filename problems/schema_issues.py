@@ -56,13 +56,13 @@ def pydantic_issues(err: ValidationError) -> list[SpecIssue]:
     return issues
 
 
-def _walk(loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], list[tuple[tuple[Any, ...], str]], Any]:
+def _walk(loc: tuple[Any, ...], root: Any = Spec) -> tuple[tuple[Any, ...], list[tuple[tuple[Any, ...], str]], Any]:
     """Follow a pydantic location through the model: the location without pydantic's
     union-branch and validator tags (a user's key that happens to be called ``float`` or
     ``Range`` stays), the (path, branch tag) of every union passed, and the type reached."""
     out: list[Any] = []
     unions: list[tuple[tuple[Any, ...], str]] = []
-    t: Any = Spec
+    t: Any = root
     for part in loc:
         t = _unwrap_optional(t)
         if isinstance(part, str) and part.startswith("function-"):
@@ -78,10 +78,18 @@ def _walk(loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], list[tuple[tuple[Any, 
     return tuple(out), unions, _unwrap_optional(t)
 
 
-def _model_at(raw_loc: tuple[Any, ...]) -> type[BaseModel] | None:
+def _model_at(raw_loc: tuple[Any, ...], root: Any = Spec) -> type[BaseModel] | None:
     """The model at a raw pydantic location (union tags pick the branch)."""
-    t = _walk(raw_loc)[2]
+    t = _walk(raw_loc, root)[2]
     return t if isinstance(t, type) and issubclass(t, BaseModel) else None
+
+
+def unknown_field(raw_loc: tuple[Any, ...], root: type[BaseModel] = Spec) -> str:
+    """"unknown field" for pydantic's ``extra_forbidden`` at ``raw_loc`` in a ``root`` document,
+    with a "did you mean" among the fields of the model it is in (``problm`` -> ``problem``)."""
+    model = _model_at(tuple(raw_loc[:-1]), root)
+    hint = ex.suggest(str(raw_loc[-1]), _field_names(model)) if model and raw_loc else ""
+    return f"unknown field{hint}"
 
 
 def _unwrap_optional(t: Any) -> Any:
@@ -169,9 +177,7 @@ def _message(e: dict[str, Any], loc: tuple[Any, ...], raw_loc: tuple[Any, ...]) 
             if isinstance(key, bool) else ""
         return f"names (mapping keys) must be text, got {kind_of(key)}{yaml}"
     if kind == "extra_forbidden":
-        model = _model_at(raw_loc[:-1])
-        hint = ex.suggest(str(loc[-1]), _field_names(model)) if model else ""
-        return f"unknown field{hint}"
+        return unknown_field(raw_loc)
     if kind == "finite_number":
         return NOT_FINITE
     if too_large(e.get("input")):

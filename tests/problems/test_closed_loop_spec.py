@@ -99,7 +99,7 @@ def test_structural_errors_have_paths():
     out = issues(data)
     assert any(m.startswith("closed_loop.period: ") for m in out)
     assert any(m.startswith("closed_loop.controller.horizon.kind: ") for m in out)
-    assert "closed_loop.plant.nosie: unknown field" in out
+    assert "closed_loop.plant.nosie: unknown field (did you mean 'noise'?)" in out
 
 
 def test_a_receding_horizon_needs_its_length():
@@ -120,7 +120,21 @@ def test_bad_controller_options_name_their_key():
     data["controller"]["options"] = {"mesh.max_iterations": -1, "nlp.tolerence": 1e-6}
     out = issues(data)
     assert any(m.startswith("closed_loop.controller.options.mesh.max_iterations: ") for m in out)
-    assert "closed_loop.controller.options.nlp.tolerence: unknown option" in out
+    assert "closed_loop.controller.options.nlp.tolerence: unknown option (did you mean 'tolerance'?)" in out
+
+
+def test_unknown_loop_fields_get_a_hint():
+    data = flight()
+    data["perod"] = data.pop("period")
+    assert "closed_loop.perod: unknown field (did you mean 'period'?)" in issues(data)
+
+
+def test_a_case_documents_unknown_top_level_key_gets_a_hint():
+    from problems.closed_loop import validate_case
+    case = {"problm": "bunt", "closed_loop": {"period": 1.0, "duration": 10.0}}
+    with pytest.raises(SpecError) as err:
+        validate_case(case)
+    assert "problm: unknown field (did you mean 'problem'?)" in [str(i) for i in err.value.issues]
 
 
 def mpc() -> dict:

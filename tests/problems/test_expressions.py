@@ -461,6 +461,23 @@ def test_suggest_picks_the_closest_by_optimal_string_alignment():
     assert ex.suggest("", ["a"]) == ""
 
 
+@pytest.mark.parametrize("typo, meant", [
+    ("sinn", "sin"),     # sin, sinh and sign are one edit away: the name with a key doubled comes first
+    ("sqr", "sqrt"),     # ... or with the last key missed
+    ("tanhh", "tanh"),
+    ("sigm", "sign"),    # then the longest common prefix
+    ("smooth_mx", "smooth_max"),
+])
+def test_suggest_prefers_the_name_cut_or_continued_at_its_end(typo, meant):
+    assert ex.suggest(typo, ex.FUNCTIONS) == f" (did you mean '{meant}'?)"
+
+
+def test_an_unknown_function_suggests_sin_for_sinn():
+    with pytest.raises(ex.ExpressionError) as err:
+        ex.parse("v*sinn(theta)")
+    assert err.value.describe() == "unknown function 'sinn' at column 3 (did you mean 'sin'?)"
+
+
 def test_suggest_is_bounded():
     """A hostile spec (issue 19, item 1) may hold thousands of long names and thousands of unknown
     ones: only the first MAX_CANDIDATES candidates are looked at, and one validation looks for at most

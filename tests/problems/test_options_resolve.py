@@ -26,7 +26,8 @@ def test_every_problem_at_its_path():
         resolve(library.get("brachistochrone"), {"mesh": {"tolerence": 1e-7}, "nlp.tolerance": 2, "bogus": 1})
     found = {i.path: i.message for i in err.value.issues}
     assert found.keys() == {"options.mesh.tolerence", "options.nlp.tolerance", "options.bogus"}
-    assert found["options.mesh.tolerence"] == found["options.bogus"] == "unknown option"
+    assert found["options.mesh.tolerence"] == "unknown option (did you mean 'tolerance'?)"
+    assert found["options.bogus"] == "unknown option"
     with pytest.raises(SpecError) as err:
         resolve(library.get("brachistochrone"), {"mesh.estimate": False, "mesh.max_iterations": 3})
     (issue,) = err.value.issues
@@ -36,3 +37,27 @@ def test_every_problem_at_its_path():
 def test_dotted_keys():
     assert dotted({"mesh": {"tolerance": 1e-7, "max_iterations": 3}, "nlp.tolerance": 1e-9, "limits": {}}) == {
         "mesh.tolerance": 1e-7, "mesh.max_iterations": 3, "nlp.tolerance": 1e-9}
+
+
+@pytest.mark.parametrize("key, hint", [
+    ("mesh.tolerence", "mesh.tolerence: unknown option (did you mean 'tolerance'?)"),
+    ("nlp.max_iteration", "nlp.max_iteration: unknown option (did you mean 'max_iterations'?)"),
+    ("meshh.tolerance", "meshh: unknown option (did you mean 'mesh'?)"),
+    ("scalng", "scalng: unknown option (did you mean 'scaling'?)"),
+    ("mesh.tolerance.x", "mesh.tolerance: Input should be a valid number"),  # a value, not a group
+])
+def test_an_unknown_option_key_gets_the_closest_of_its_group(key, hint):
+    """The hint is looked for among the keys of the group the key is in, dotted or nested alike."""
+    for given in ({key: 1e-7}, _nested(key, 1e-7)):
+        with pytest.raises(SpecError) as err:
+            resolve(None, given)
+        (issue,) = err.value.issues
+        assert str(issue).startswith(f"options.{hint}")
+
+
+def _nested(key: str, value: object) -> dict:
+    *groups, last = key.split(".")
+    out: dict = {last: value}
+    for g in reversed(groups):
+        out = {g: out}
+    return out
