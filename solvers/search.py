@@ -14,8 +14,9 @@ So every continuous solve is a small search with a bounded budget:
    watching callback of :mod:`.transcription`).
 2. **Refined candidates.**  Where the requested parameters are not the defaults, **continuation**:
    the default parameters' solution (solved once per spec and options in a process, cached), stepped
-   to the requested values by warm-started solves as a sweep steps between neighbours, in a process
-   of its own beside the screening (it is the longest start).  A caller's warm start (a sweep's
+   to the requested values by warm-started solves as a sweep steps between neighbours, in this
+   process (its progress reaches the caller) while the second round of starts is screened beside
+   it (it is the longest start).  A caller's warm start (a sweep's
    neighbour, an earlier job) is refined too, and replaces the continuation (it is one already).
    Then the distinct first-mesh optima are refined (the whole hp mesh loop, warm from their
    first-mesh point, then verified) from the best down, while they are within REFINE_MARGIN of the
@@ -176,12 +177,13 @@ _DEFAULT_SOLUTIONS: OrderedDict[str, Solution] = OrderedDict()
 MAX_DEFAULT_SOLUTIONS = 8
 
 
-def continuation(spec: Spec, parameters: dict[str, float], opts: Options, deadline: float
-                 ) -> tuple[Solution | None, str]:
+def continuation(spec: Spec, parameters: dict[str, float], opts: Options, deadline: float,
+                 progress: Progress | None = None) -> tuple[Solution | None, str]:
     """The default parameters' solution (solved once per spec and options in a process), continued to
     the requested parameters by warm-started solves, as a sweep continues between neighbours: all
     parameters together, linearly (one with ``choices`` is at its requested value from the start), a
-    step that fails halved; (None, why) when there is nothing to continue from."""
+    step that fails halved; (None, why) when there is nothing to continue from.  ``progress`` sees
+    each solve's stage and mesh events (none in a forked process: nothing carries them out)."""
     defaults = constant_environment(spec)
     requested = {n: constant_environment(spec, parameters)[n] for n in spec.parameters}
     origin = {n: (requested[n] if spec.parameters[n].choices else defaults[n]) for n in spec.parameters}
@@ -189,9 +191,11 @@ def continuation(spec: Spec, parameters: dict[str, float], opts: Options, deadli
     if not moving:
         return None, "the requested parameters are the defaults"
     key = json.dumps([cache.spec_hash(spec), origin, opts.model_dump(mode="json")], sort_keys=True, default=str)
+    # the solves' progress, without their documents: they are of other parameters than the job's
+    progress = None if progress is None else _without_documents(progress)
     base = _DEFAULT_SOLUTIONS.get(key)
     if base is None:
-        base = solve_collocation(spec, origin, opts, None, None, deadline=deadline,
+        base = solve_collocation(spec, origin, opts, progress, None, deadline=deadline,
                                  stage="search: the default parameters")
         if not base.solved:
             return None, f"the default parameters did not solve ({base.status}: {base.message})"
@@ -202,7 +206,8 @@ def continuation(spec: Spec, parameters: dict[str, float], opts: Options, deadli
     while done < 1.0 and steps < MAX_STEPS and time.perf_counter() < deadline:
         s = min(1.0, done + step)
         values = {n: origin[n] + s * (requested[n] - origin[n]) for n in spec.parameters}
-        r = solve_collocation(spec, values, opts, None, sol, deadline=deadline, stage="search: continuation")
+        r = solve_collocation(spec, values, opts, progress, sol, deadline=deadline,
+                              stage=f"search: continuation, {s:.0%} of the way")
         steps += 1
         if r.solved:
             sol, done, step = r, s, min(1.0, 2 * step)
@@ -214,6 +219,10 @@ def continuation(spec: Spec, parameters: dict[str, float], opts: Options, deadli
         return None, "continuation ran out of steps or time"
     moved = ", ".join(f"{n} {origin[n]:g} -> {requested[n]:g}" for n in moving)
     return sol, f"from the default parameters' solution, {moved}, in {steps} step{'s' * (steps != 1)}"
+
+
+def _without_documents(progress: Progress) -> Progress:
+    return lambda event: progress({k: v for k, v in event.items() if k != "solution"})
 
 
 def screen_start(fm: FirstMesh, start: Start | str) -> Screened:
@@ -243,12 +252,6 @@ _CHILD: dict[str, Any] = {}
 
 def _child_screen(k: int) -> Screened:
     return screen_start(_CHILD["fm"], _CHILD["starts"][k])
-
-
-def _child_continue(_: int) -> tuple[Solution | None, str, float]:
-    t0 = time.perf_counter()
-    sol, how = continuation(*_CHILD["continuation"])
-    return sol, how, time.perf_counter() - t0
 
 
 def _screen_round(fm: FirstMesh, starts: list[Start | str], processes: int) -> list[Screened]:
@@ -390,14 +393,8 @@ def solve_robust(spec: Spec, parameters: dict[str, float], opts: Options, progre
     defaults = constant_environment(spec)
     # (a warm start, another solve's optimum, is a continuation already)
     continuing = warm_start is None and any(fm.env[n] != defaults[n] for n in spec.parameters)
-    beside: parallel.Background | None = None
-    if continuing and processes > 1:  # the continuation, the longest start, in a process of its own
-        _CHILD.update(continuation=(spec, parameters, opts, deadline))
-        try:
-            beside = parallel.Background(_child_continue, [0], 1)
-        finally:
-            _CHILD.clear()
-        processes -= 1
+    # The continuation, the longest start, runs in this process (its solves' progress reaches the
+    # caller: a forked process's would not), the second round of starts beside it.
     later: _LaterRound | None = None
     screened: list[Screened] = []
     optima: list[Optimum] = []
@@ -409,13 +406,9 @@ def solve_robust(spec: Spec, parameters: dict[str, float], opts: Options, progre
         screened = _screen_round(fm, pool[:first], processes)
         _cluster(screened, optima)
         if len(pool) > first and (len(optima) != 1 or any(not s.solved for s in screened) or continuing):
-            # the first round disagrees, or the continuation may: the other starts, here while the
-            # continuation runs beside, else beside the refinement of the best so far
-            if time.perf_counter() < stop_starting and beside is not None:
-                more = _screen_round(fm, pool[first:], 1)
-                screened += more
-                _cluster(more, optima)
-            elif time.perf_counter() < stop_starting:
+            # the first round disagrees, or the continuation may: the other starts, beside the
+            # continuation or the refinement of the best so far
+            if time.perf_counter() < stop_starting:
                 later = _LaterRound(fm, pool[first:], processes)
             else:
                 notes.append(f"the search's time limit ({opts.search.time_limit:g} s) ended the screening after "
@@ -430,13 +423,9 @@ def solve_robust(spec: Spec, parameters: dict[str, float], opts: Options, progre
             refined.append(Optimum(_value(sol), ["warm start"], None, sol, time.perf_counter() - t0,
                                    how="the caller's warm start, refined"))
         if continuing:
-            if beside is not None:
-                (sol, how, seconds), = beside.results()
-                beside = None
-            else:
-                t0 = time.perf_counter()
-                sol, how = continuation(spec, parameters, opts, deadline)
-                seconds = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            sol, how = continuation(spec, parameters, opts, deadline, progress)
+            seconds = time.perf_counter() - t0
             if sol is not None:
                 refined.append(Optimum(_value(sol), ["continuation"], None, sol, seconds, how=how))
             else:
@@ -449,9 +438,8 @@ def solve_robust(spec: Spec, parameters: dict[str, float], opts: Options, progre
         best, best_from = _refine(spec, parameters, opts, progress, fm, screened, optima, later, deadline,
                                   stop_starting)
     finally:
-        for pending in (later, beside):
-            if pending is not None:
-                pending.close()
+        if later is not None:
+            later.close()
     if best is not None and best.solved:
         across = across_periodic_bound(spec, parameters, opts, best, progress, deadline)
         if across is not None and _better(spec, across, best):

@@ -72,7 +72,7 @@ def cmd_closed_loop(args: argparse.Namespace) -> int:
 
     bar = ProgressBar(enabled=not args.quiet)
     solution = run_closed_loop(spec, loop, case.parameters, case.options, progress=bar.update)
-    bar.close()
+    bar.close(solved=solution.status == "optimal")
     if args.json:
         Path(args.json).write_text(solution.model_dump_json(indent=1))
     print(summary(solution))

@@ -67,7 +67,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     except SpecError as err:
         bar.close()
         return print_issues(err)
-    bar.close()
+    bar.close(solved=solution.solved)
     text = solution.model_dump_json(indent=1 if args.out else None)
     if args.out:
         Path(args.out).write_text(text)

@@ -154,7 +154,7 @@ def _follow(api: Any, job_id: str, quiet: bool) -> int:
     except Exception as err:
         bar.close()
         return fail(err)
-    bar.close()
+    bar.close(solved=final.status == SUCCEEDED)
     return _report(final)
 
 

@@ -137,3 +137,19 @@ def test_serve_takes_admin_keys_as_flags(make_server):
         assert c.get("/jobs", headers={"X-API-Key": admin}).status_code == 401  # an operator is no tenant
     r = costate("serve", "--port", "1", "--api-key", f"alice={tenant}", "--admin-key", f"ops={tenant}", timeout=60)
     assert r.returncode == 2 and "both an API key and an admin key" in r.stderr
+
+
+def test_cli_submit_wait_bar_moves_with_each_mesh_of_a_continuation(server):
+    """Issue 21: with parameters other than the defaults the bar stayed at ``mesh 0/12`` until the
+    end (the continuation ran in a forked process whose progress went nowhere).  Off a terminal
+    the bar prints a line per stage and per mesh, from the job's SSE events."""
+    r = costate("submit", "brachistochrone", "--set", "xf=3", "--option", "mesh.initial_intervals=1",
+                "--option", "mesh.initial_points=3", "--server", server.url, "--wait")
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.splitlines()
+    default = [line for line in lines if line.startswith("search: the default parameters | [")]
+    continued = [line for line in lines if line.startswith("search: continuation, 100% of the way | [")]
+    assert [line.split("] ")[1].split(" |")[0] for line in default] == ["mesh 0/12", "mesh 0/12", "mesh 1/12"]
+    assert "nlp " in default[-1] and default[-1].count("#") > default[1].count("#") > 0
+    assert continued and "nlp " in continued[-1]
+    assert "succeeded, optimal" in lines[-1]
