@@ -11,21 +11,19 @@ from typing import Any, Iterable
 import numpy as np
 
 from .scene import Track
+from .ticks import nice_step  # (the grid cell: 1, 2 or 5 x 10^k, as the axes' ticks)
 
 #: Half the side of the cube the scene is scaled into (world units).
 WORLD_HALF = 5.0
 
 
-def nice_step(span: float, cells: int = 10) -> float:
-    """A round number (1, 2 or 5 times a power of ten) near ``span / cells``."""
-    if not (span > 0 and math.isfinite(span)):
-        return 1.0
-    raw = span / cells
-    p = 10 ** math.floor(math.log10(raw))
-    for m in (1, 2, 5, 10):
-        if raw <= m * p:
-            return m * p
-    return 10 * p
+def stacked(position: np.ndarray, taken: Iterable[np.ndarray], spacing: float, near: float) -> np.ndarray:
+    """``position`` raised (world +z, the scene's up) by ``spacing`` for each label already at a
+    point within ``near`` of it: the labels of several solutions at one place (a sweep's common
+    start) stack one above the other instead of printing over each other."""
+    p = np.asarray(position, dtype=float)
+    n = sum(1 for q in taken if float(np.linalg.norm(np.asarray(q, dtype=float) - p)) < near)
+    return p + np.array([0.0, 0.0, n * spacing])
 
 
 def format_length(value: float, unit: str) -> str:

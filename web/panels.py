@@ -12,6 +12,10 @@ import numpy as np
 
 from .colors import hex_color
 from .scene import Track
+from .ticks import axis_width, ticks
+
+#: The time axis's label: times are in seconds (problems.units).
+TIME_LABEL = "t [s]"
 
 #: Samples per solution in the 2D panels (sent again when the time cursor moves).
 PANEL_SAMPLES = 240
@@ -137,3 +141,12 @@ def with_cursor(panel: PanelData, t: float) -> tuple[tuple[np.ndarray, ...], lis
     cursor[i], cursor[i + 1] = panel.y_range
     series = [{"label": "t"}, *panel.series, {"label": "now", "stroke": "#d62728", "width": 1}]
     return (xs, *ys, cursor), series
+
+
+def panel_axes(panel: PanelData) -> tuple[dict[str, Any], dict[str, Any]]:
+    """uPlot's x and y axes of a panel: ticks and labels from :mod:`.ticks` (digits from the span,
+    never two labels alike), the time axis labelled, the y axis as wide as its labels."""
+    xs, xl = ticks(float(panel.x[0]), float(panel.x[-1]), target=6)
+    ys, yl = ticks(*panel.y_range)
+    return ({"splits": tuple(xs), "values": tuple(xl), "label": TIME_LABEL, "labelSize": 18, "labelGap": 0},
+            {"splits": tuple(ys), "values": tuple(yl), "size": axis_width(yl)})

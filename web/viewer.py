@@ -40,11 +40,12 @@ from .closed_loop import LoopView
 from .loop_drawing import OPEN_LOOP_COLOR, LoopDrawing
 from .attitude import quaternion
 from .colors import PALETTE, hex_color, shade
-from .layout import Layout, format_length
-from .panels import PanelData, build_panels, with_cursor
+from .layout import Layout, format_length, stacked
+from .panels import PanelData, build_panels, panel_axes, with_cursor
 from .scene import DENSE_SAMPLES, Track, build_track
 from .source import Source, progress_text
 from .text import md, number
+from .ticks import slider_range
 
 log = logging.getLogger("costate.web")
 
@@ -93,6 +94,8 @@ class Viewer:
         self.panels: list[PanelData] = []
         self.panel_handles: dict[tuple[str, str], Any] = {}
         self.member_nodes: list[set[str]] = [set() for _ in self.sources]
+        # Where each member's labels are (before stacking): later members' labels stack above them.
+        self.label_spots: list[list[np.ndarray]] = [[] for _ in self.sources]
         self.member_frames: list[Any] = [None] * len(self.sources)
         self.markers: list[Any] = [None] * len(self.sources)
         self.time = 0.0
@@ -346,9 +349,21 @@ class Viewer:
             for name in self.member_nodes[i]:
                 scene.remove_by_name(name)
             self.member_nodes[i] = set()
+            self.label_spots[i] = []
             self.markers[i] = None
             return
         colors = self._phase_colors(i, len(tr.phases))
+        several = len(self.sources) > 1
+        taken = [q for j in range(i) for q in self.label_spots[j]]
+        spots: list[np.ndarray] = []
+
+        def place(w: np.ndarray) -> tuple[float, ...]:
+            """A label's position: stacked above the labels already near ``w`` (a sweep's members')."""
+            p = stacked(w, taken + spots, spacing=0.035 * L.extent, near=0.03 * L.extent)
+            spots.append(np.asarray(w, dtype=float))
+            return tuple(float(v) for v in p)
+
+        who = f"{self.sources[i].label}: " if several and self.sources[i].label else ""
         for k, ph in enumerate(tr.phases):
             w = L.world(ph.points).astype(np.float32)
             if len(w) >= 2:
@@ -377,7 +392,7 @@ class Viewer:
             added.add(name)
             if len(self.sources) == 1 or k in (0, len(bounds) - 1):
                 lname = f"{root}/labels/boundary_{k}"
-                scene.add_label(lname, f"{text} · t = {t:.4g}", position=tuple(float(v) for v in w),
+                scene.add_label(lname, f"{who}{text} · t = {t:.4g}", position=place(w),
                                 anchor="bottom-left", font_screen_scale=0.75)
                 added.add(lname)
         if tr.switches:
@@ -394,7 +409,7 @@ class Viewer:
             if len(texts) <= 12:
                 for k, (t, what, w) in enumerate(texts):
                     lname = f"{root}/labels/switch_{k}"
-                    scene.add_label(lname, f"switch {what} · t = {t:.5g}", position=tuple(float(v) for v in w),
+                    scene.add_label(lname, f"{who}switch {what} · t = {t:.5g}", position=place(w),
                                     anchor="top-left", font_screen_scale=0.7)
                     added.add(lname)
         # The vehicle.
@@ -419,6 +434,7 @@ class Viewer:
             if not any(name.startswith(a + "/") for a in added):
                 scene.remove_by_name(name)
         self.member_nodes[i] = added
+        self.label_spots[i] = spots
 
     def _set_member_visible(self, i: int, visible: bool) -> None:
         with self.lock:
@@ -435,11 +451,10 @@ class Viewer:
 
     def _update_time_range(self) -> None:
         t0, tf = self._span()
-        step = (tf - t0) / 1000
-        digits = max(0, min(6, 1 - int(math.floor(math.log10(step))))) if step > 0 else 3
+        lo, hi, step, digits = slider_range(t0, tf)  # the ends rounded to the step: 120, not 119.995987
         self._setting_time = True
         try:
-            self.slider.min, self.slider.max = float(t0), float(tf)
+            self.slider.min, self.slider.max = float(lo), float(hi)
             self.slider.step = float(step)
             self.slider.precision = int(digits)
             self.time = float(np.clip(self.time, t0, tf))
@@ -457,7 +472,7 @@ class Viewer:
         if self._setting_time:
             return
         with self.lock:
-            self.time = float(self.slider.value)
+            self.time = float(np.clip(float(self.slider.value), *self._span()))  # (the ends are rounded)
             self._move_markers()
             self._panels_dirty = True
         self._wake.set()
@@ -525,6 +540,7 @@ class Viewer:
             data, series = with_cursor(panel, self.time)
             scales = {"x": {"time": False, "range": [float(panel.x[0]), float(panel.x[-1])]},
                       "y": {"range": [float(panel.y_range[0]), float(panel.y_range[1])]}}
+            axes = panel_axes(panel)
             handle = self.panel_handles.get(key)
             if handle is None:
                 if panel.group not in self.tab:  # a spec's tables: their arguments against the grids
@@ -532,12 +548,13 @@ class Viewer:
                 with self.tab[panel.group]:
                     handle = gui.add_uplot(data, tuple(series), title=panel.title, scales=scales, aspect=2.2,
                                            legend={"show": False}, cursor={"show": True}, order=order,
-                                           axes=({}, {"size": 64}))
+                                           axes=axes, padding=(12, 14, 0, 0))
                 self.panel_handles[key] = handle
             else:
                 handle.title = panel.title
                 handle.series = tuple(series)
                 handle.scales = scales
+                handle.axes = axes
                 handle.data = data
         for key in list(self.panel_handles):
             if key not in keep:

@@ -94,6 +94,9 @@ def test_finished_bunt_scene_slider_playback_and_screenshot(server, bunt, new_co
     page.wait_for_function("(n) => window.__viserMutable.nodePoseData[n] !== undefined", arg=VEHICLE)
     start = pose(page, VEHICLE)
     slider = page.get_by_role("slider").first
+    # Its ends are rounded to its step (issue 21: it ended at 119.995987).
+    assert slider.get_attribute("aria-valuemax") == "120"
+    assert page.locator(".mantine-Slider-markLabel").all_inner_texts() == ["0", "120"]
     slider.focus()
     page.keyboard.press("End")
     end = _wait_pose_change(page, start)
@@ -334,6 +337,13 @@ def test_sweep_viewer_overlays_its_members(server, new_context):
     assert f"sweep {sweep_id[:8]} of brachistochrone" in body
     for label in ("xf=1", "xf=2", "xf=3"):
         assert page.get_by_role("checkbox", name=label).count() == 1
+    # The members' start labels (one point for all three) say whose they are and stack, not overprint.
+    starts = [f"/solutions/m{i}/labels/boundary_0" for i in range(3)]
+    wait_for_nodes(page, starts)
+    texts = page.evaluate("(ns) => ns.map(n => window.__viserSceneTree.getState()[n].message.props.text)", starts)
+    assert texts == [f"xf={k}: descent starts · t = 0" for k in (1, 2, 3)]
+    heights = [pose(page, n)[2] for n in starts]
+    assert heights[0] < heights[1] < heights[2], heights
 
 
 def test_a_ringing_control_shows_as_a_note(server, new_context):
