@@ -1,4 +1,4 @@
-"""A small typed client of the costate API, over httpx.
+"""A small typed client of the costate API, over httpx (a job's Server-Sent Events parsed by httpx-sse).
 
     from service.client import Client
 
@@ -13,12 +13,12 @@ Errors come back as :class:`ApiError` carrying the RFC 9457 problem details.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterator, Literal, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Literal, Mapping, Sequence
 
 import httpx
+from httpx_sse import ServerSentEvent, connect_sse
 
 from problems import Solution
 
@@ -174,12 +174,12 @@ class Client:
             if last is not None:
                 headers["Last-Event-ID"] = str(last)
             try:
-                with self.http.stream("GET", f"/jobs/{job_id}/events", headers=headers,
-                                      timeout=httpx.Timeout(self.http.timeout.connect, read=None)) as r:
-                    if r.status_code >= 400:
-                        r.read()
-                        self._check(r)
-                    for ev in _parse_sse(r.iter_lines()):
+                with connect_sse(self.http, "GET", f"/jobs/{job_id}/events", headers=headers,
+                                 timeout=httpx.Timeout(self.http.timeout.connect, read=None)) as source:
+                    if source.response.status_code >= 400:
+                        source.response.read()
+                        self._check(source.response)
+                    for ev in _events(source.iter_sse()):
                         last = ev.id
                         yield ev
                         if ev.final:
@@ -279,25 +279,15 @@ def _listing(status: Sequence[str] | None, problem: str | None, limit: int,
     return params
 
 
-def _parse_sse(lines: Iterator[str]) -> Iterator[Event]:
-    ev_id, kind, data = None, "message", []
-    for line in lines:
-        if line == "":
-            if data and ev_id is not None:
-                try:
-                    payload = json.loads("\n".join(data))
-                except ValueError:
-                    payload = {"text": "\n".join(data)}
-                yield Event(int(ev_id), kind, payload)
-            ev_id, kind, data = None, "message", []
+def _events(messages: Iterable[ServerSentEvent]) -> Iterator[Event]:
+    """httpx-sse's messages as a job's events: those with data and an id (an event without an id
+    line has the stream's last one, SSE's rule; a keep-alive comment has no data), the data parsed
+    as JSON (kept as ``{"text": ...}`` when it is not)."""
+    for sse in messages:
+        if not sse.data or not sse.id.isdigit():
             continue
-        if line.startswith(":"):
-            continue
-        name, _, value = line.partition(":")
-        value = value[1:] if value.startswith(" ") else value
-        if name == "id":
-            ev_id = value
-        elif name == "event":
-            kind = value
-        elif name == "data":
-            data.append(value)
+        try:
+            payload = sse.json()
+        except ValueError:
+            payload = {"text": sse.data}
+        yield Event(int(sse.id), sse.event, payload if isinstance(payload, dict) else {"value": payload})
