@@ -262,7 +262,7 @@ def _close(streams) -> None:
 def _gauge(c: httpx.Client, kind: str) -> int:
     for line in c.get("/metrics").text.splitlines():
         if line.startswith(f'costate_event_streams{{kind="{kind}"}}'):
-            return int(line.split()[-1])
+            return int(float(line.split()[-1]))  # (prometheus_client writes 3.0)
     raise AssertionError("no costate_event_streams gauge")
 
 
