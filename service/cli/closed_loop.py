@@ -12,7 +12,6 @@ A progress bar of the steps goes to stderr, a summary to stdout, the whole docum
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 from typing import Any
@@ -55,7 +54,7 @@ def summary(solution: Any) -> str:
     return "\n".join(line for line in lines if line)
 
 
-def cmd_closed_loop(args: argparse.Namespace) -> int:
+def cmd_closed_loop(args: Any) -> int:
     try:
         doc = load_case(args.case)
         doc = dict(doc)
@@ -77,14 +76,3 @@ def cmd_closed_loop(args: argparse.Namespace) -> int:
         Path(args.json).write_text(solution.model_dump_json(indent=1))
     print(summary(solution))
     return EXIT_OK if solution.status == "optimal" else EXIT_UNSOLVED
-
-
-def register(sub: Any) -> None:
-    p = sub.add_parser("closed-loop", help="fly a closed-loop case (MPC, re-planning) in this process")
-    p.add_argument("case", help="library closed-loop case or case file")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="problem parameter")
-    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                   help="solver option, dotted (nlp.tolerance=1e-7)")
-    p.add_argument("--json", metavar="FILE", help="write the closed-loop document here")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_closed_loop)

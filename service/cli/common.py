@@ -5,7 +5,6 @@ assignments from the command line, printing a spec's issues, and reaching a serv
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -54,7 +53,7 @@ def print_issues(err: SpecError) -> int:
     return EXIT_INVALID
 
 
-def read_request(args: argparse.Namespace, extra: Callable[[], Any] | None = None,
+def read_request(args: Any, extra: Callable[[], Any] | None = None,
                  cases: bool = False) -> tuple[Any, ...] | None:
     """(problem or spec document, parameters, options[, extra()]) from the command line, or None
     after printing what is wrong (the caller exits 2).  With ``cases``, a closed-loop case's name
@@ -80,16 +79,9 @@ def read_request(args: argparse.Namespace, extra: Callable[[], Any] | None = Non
     return (target, parameters, options, *more)
 
 
-def add_remote(p: argparse.ArgumentParser) -> None:
-    """``--server`` and ``--api-key``."""
-    p.add_argument("--server", default=os.environ.get("COSTATE_SERVER", "http://127.0.0.1:8000"),
-                   help="service URL (default $COSTATE_SERVER or http://127.0.0.1:8000)")
-    p.add_argument("--api-key", default=None, help="API key (default $COSTATE_API_KEY; on the command line it is "
-                                                   "readable by every local user: prefer the variable or --api-key-file)")
-    p.add_argument("--api-key-file", metavar="FILE", help="a file whose first line is the API key")
 
 
-def client(args: argparse.Namespace) -> "Client":
+def client(args: Any) -> "Client":
     # Imported here: httpx loads rich, a third of a second the local commands do without.
     from ..client import Client
 

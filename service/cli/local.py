@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -15,14 +14,14 @@ from .common import EXIT_INVALID, EXIT_OK, EXIT_UNSOLVED, load_problem, parse_as
 from .progress_bar import ProgressBar
 
 
-def cmd_problems(args: argparse.Namespace) -> int:
+def cmd_problems(args: Any) -> int:
     for name in library.names():
         spec = library.get(name)
         print(f"{name:24s} {spec.metadata.title}")
     return EXIT_OK
 
 
-def cmd_show(args: argparse.Namespace) -> int:
+def cmd_show(args: Any) -> int:
     if args.name not in library.names():
         print(f"error: unknown problem '{args.name}'", file=sys.stderr)
         return EXIT_INVALID
@@ -34,7 +33,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_validate(args: argparse.Namespace) -> int:
+def cmd_validate(args: Any) -> int:
     try:
         load_problem(args.file)
     except SpecError as err:
@@ -48,7 +47,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_solve(args: argparse.Namespace) -> int:
+def cmd_solve(args: Any) -> int:
     try:
         spec = load_problem(args.problem)
         parameters = parse_assignments(args.set, "--set")
@@ -80,27 +79,3 @@ def cmd_solve(args: argparse.Namespace) -> int:
     for note in solution.notes():
         print(f"note: {note}", file=sys.stderr)
     return EXIT_OK if solution.solved else EXIT_UNSOLVED
-
-
-def register(sub: Any) -> None:
-    """Add the local commands to ``costate``'s subparsers."""
-    p = sub.add_parser("problems", help="list the reference library")
-    p.set_defaults(func=cmd_problems)
-
-    p = sub.add_parser("show", help="print a library problem's spec")
-    p.add_argument("name")
-    p.add_argument("--format", choices=["yaml", "json"], default="yaml")
-    p.set_defaults(func=cmd_show)
-
-    p = sub.add_parser("validate", help="check a spec file; exit 2 with every error found")
-    p.add_argument("file")
-    p.set_defaults(func=cmd_validate)
-
-    p = sub.add_parser("solve", help="solve in this process and print the solution document")
-    p.add_argument("problem", help="library name or spec file")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="problem parameter")
-    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                   help="solver option, dotted (mesh.tolerance=1e-7)")
-    p.add_argument("--out", help="write the solution document here instead of stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_solve)

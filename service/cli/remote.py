@@ -5,7 +5,6 @@ solution, 2 invalid input (or an unknown job).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import faulthandler
 import logging
@@ -20,14 +19,14 @@ from problems import library, load_document
 
 from ..settings import Settings
 from ..status import RUNNING, SUCCEEDED
-from .common import EXIT_INVALID, EXIT_OK, EXIT_UNSOLVED, add_remote, client, fail, read_request
+from .common import EXIT_INVALID, EXIT_OK, EXIT_UNSOLVED, client, fail, read_request
 from .progress_bar import ProgressBar
 
 if TYPE_CHECKING:
     from ..client import Client
 
 # ---------------------------------------------------------------------- serve
-def cmd_serve(args: argparse.Namespace) -> int:
+def cmd_serve(args: Any) -> int:
     given = {k: getattr(args, k) for k in ("host", "port", "workers", "data_dir", "settings_file", "log_level",
                                            "executor") if getattr(args, k, None) is not None}
     if args.database is not None:
@@ -119,7 +118,7 @@ def read_closed_loop(path: str | None) -> dict[str, Any] | None:
     return load_document(file.read_bytes(), file.name)
 
 
-def cmd_submit(args: argparse.Namespace) -> int:
+def cmd_submit(args: Any) -> int:
     request = read_request(args, extra=lambda: read_closed_loop(args.closed_loop), cases=True)
     if request is None:
         return EXIT_INVALID
@@ -158,7 +157,7 @@ def _follow(api: Any, job_id: str, quiet: bool) -> int:
     return _report(final)
 
 
-def cmd_watch(args: argparse.Namespace) -> int:
+def cmd_watch(args: Any) -> int:
     with client(args) as api:
         return _follow(api, args.id, args.quiet)
 
@@ -177,7 +176,7 @@ def _report(job: Any) -> int:
 
 
 # --------------------------------------------------------------- status/fetch
-def _ask(args: argparse.Namespace, call: Callable[[Client], Any]) -> tuple[Any, int]:
+def _ask(args: Any, call: Callable[[Client], Any]) -> tuple[Any, int]:
     """``(call(client), EXIT_OK)``, or ``(None, exit status)`` when the request failed."""
     with client(args) as api:
         try:
@@ -186,14 +185,14 @@ def _ask(args: argparse.Namespace, call: Callable[[Client], Any]) -> tuple[Any, 
             return None, fail(err)
 
 
-def cmd_status(args: argparse.Namespace) -> int:
+def cmd_status(args: Any) -> int:
     job, code = _ask(args, lambda api: api.get(args.id))
     if job is not None:
         print(job.model_dump_json(indent=2))
     return code
 
 
-def cmd_fetch(args: argparse.Namespace) -> int:
+def cmd_fetch(args: Any) -> int:
     text, code = _ask(args, lambda api: api.solution_text(args.id, format=args.format, t=args.t or None,
                                                           phase=args.phase, partial=args.partial))
     if text is None:
@@ -205,70 +204,8 @@ def cmd_fetch(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_cancel(args: argparse.Namespace) -> int:
+def cmd_cancel(args: Any) -> int:
     job, code = _ask(args, lambda api: api.cancel(args.id))
     if job is not None:
         print(f"{job.id}: {job.status}{' (cancel requested)' if job.status == RUNNING else ''}", file=sys.stderr)
     return code
-
-
-# ------------------------------------------------------------------- register
-def register(sub: Any) -> None:
-    """Add the remote commands to ``costate``'s subparsers."""
-    p = sub.add_parser("serve", help="run the service: API and worker pool")
-    p.add_argument("--host", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, help="port (default 8000)")
-    p.add_argument("--workers", type=int, help="worker processes (default: the number of cores)")
-    p.add_argument("--database", help="SQLAlchemy URL (default sqlite:///DATA_DIR/costate.sqlite)")
-    p.add_argument("--executor", help="where solves run: local (default) or dask://HOST:PORT (a Dask scheduler)")
-    p.add_argument("--data-dir", help="data directory (default ./data)")
-    p.add_argument("--settings", dest="settings_file", help="settings file (TOML, YAML or JSON)")
-    p.add_argument("--insecure", action="store_true", help="allow a non-loopback address without API keys")
-    p.add_argument("--api-key", action="append", metavar="[TENANT=]KEY", help="an accepted API key (repeatable)")
-    p.add_argument("--admin-key", action="append", metavar="[NAME=]KEY",
-                   help="an operator's key, the one kind that reads /metrics once keys are set (repeatable)")
-    p.add_argument("--api-key-file", metavar="FILE", help="API keys, one [TENANT=]KEY a line (not visible in ps, "
-                                                          "unlike --api-key)")
-    p.add_argument("--admin-key-file", metavar="FILE", help="admin keys, one [NAME=]KEY a line")
-    p.add_argument("--log-level", choices=["debug", "info", "warning", "error"])
-    p.set_defaults(func=cmd_serve)
-
-    p = sub.add_parser("submit", help="submit a job to a service")
-    p.add_argument("problem", metavar="NAME_OR_FILE", help="library name, closed-loop case or spec file")
-    p.add_argument("--closed-loop", metavar="FILE", help="run as a closed loop: the closed_loop object (JSON or "
-                                                         "YAML; on a case, merged onto the case's)")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="problem parameter")
-    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                   help="solver option, dotted (mesh.tolerance=1e-7)")
-    p.add_argument("--priority", type=int, default=0, help="higher runs first")
-    p.add_argument("--idempotency-key", help="repeat a submission safely")
-    p.add_argument("--warm-start", metavar="JOB_ID", help="start from the solution of an earlier job of yours "
-                                                        "(the same problem with other parameters)")
-    p.add_argument("--wait", action="store_true", help="follow the job's progress until it ends")
-    p.add_argument("--open", action="store_true", help="open the job's 3D viewer in a web browser")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_remote(p)
-    p.set_defaults(func=cmd_submit)
-
-    p = _on_a_job(sub, "watch", "follow a job's progress until it ends", cmd_watch)
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-
-    _on_a_job(sub, "status", "a job's state and progress (JSON)", cmd_status)
-
-    p = _on_a_job(sub, "fetch", "a job's solution document (or CSV, or samples)", cmd_fetch)
-    p.add_argument("--format", choices=["json", "csv"], default="json")
-    p.add_argument("--t", help="sample times: 0,0.5,1 or start:stop:count")
-    p.add_argument("--phase", help="only this phase")
-    p.add_argument("--partial", action="store_true", help="the latest mesh's document of a running job")
-    p.add_argument("--out", help="write here instead of stdout")
-
-    _on_a_job(sub, "cancel", "cancel a queued or running job", cmd_cancel)
-
-
-def _on_a_job(sub: Any, name: str, help: str, func: Any) -> argparse.ArgumentParser:
-    """A command on one job of a service: ``costate NAME ID [--server ...] [--api-key ...]``."""
-    p = sub.add_parser(name, help=help)
-    p.add_argument("id")
-    add_remote(p)
-    p.set_defaults(func=func)
-    return p

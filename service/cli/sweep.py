@@ -9,14 +9,13 @@ then the summary table (aligned text, or CSV with ``--format csv``; JSON with ``
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 from typing import Any
 
 from ..status import STATUSES, SUCCEEDED
-from .common import EXIT_INVALID, EXIT_OK, EXIT_UNSOLVED, add_remote, client, fail, read_request
+from .common import EXIT_INVALID, EXIT_OK, EXIT_UNSOLVED, client, fail, read_request
 
 
 def parse_grid(items: list[str]) -> dict[str, list[float]]:
@@ -63,7 +62,7 @@ def member_summary(members: list[dict[str, Any]]) -> str:
     return ", ".join(f"{counts[s]} {s}" for s in ordered) + f" of {len(members)}"
 
 
-def cmd_sweep(args: argparse.Namespace) -> int:
+def cmd_sweep(args: Any) -> int:
     request = read_request(args, extra=lambda: parse_grid(args.grid))
     if request is None:
         return EXIT_INVALID
@@ -100,21 +99,3 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         sys.stdout.write(_table(final))
     ok = final["status"] == SUCCEEDED and all(m["status"] == SUCCEEDED for m in final["members"])
     return EXIT_OK if ok else EXIT_UNSOLVED
-
-
-def register(sub: Any) -> None:
-    p = sub.add_parser("sweep", help="submit a parameter sweep to a service (members by continuation)")
-    p.add_argument("problem", metavar="NAME_OR_FILE", help="library name or spec file")
-    p.add_argument("--grid", action="append", default=[], required=True, metavar="NAME=V1,V2,...",
-                   help="a swept parameter and its values (repeatable)")
-    p.add_argument("--zip", action="store_true", help="zip the lists (equal lengths) instead of every combination")
-    p.add_argument("--output", action="append", default=[], metavar="EXPR",
-                   help="summary column: objective, PHASE.t0|tf|duration, max(PHASE.EXPR), min(PHASE.EXPR)")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a fixed problem parameter")
-    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help="solver option, dotted")
-    p.add_argument("--priority", type=int, default=0)
-    p.add_argument("--wait", action="store_true", help="follow the sweep until it ends, then print the table")
-    p.add_argument("--format", choices=["table", "csv", "json"], default="table", help="with --wait")
-    p.add_argument("--quiet", action="store_true", help="no member states while waiting")
-    add_remote(p)
-    p.set_defaults(func=cmd_sweep)

@@ -219,8 +219,29 @@ def test_a_reader_that_goes_away_is_no_traceback():
                                      ["watch"], ["status"], ["fetch"], ["cancel"], ["sweep"], ["closed-loop"]])
 def test_help_is_plain_text(command, capsys):
     # (docstrings are reStructuredText; what --help prints is read in a terminal)
-    with pytest.raises(SystemExit) as done:
-        main([*command, "--help"])
-    assert done.value.code == 0
+    assert main([*command, "--help"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("usage: costate") and not any(mark in out for mark in ("``", ":func:", ":mod:", ":class:"))
+    assert out.startswith("Usage: costate") and not any(mark in out for mark in ("``", ":func:", ":mod:", ":class:"))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["solve"], "Missing argument 'NAME_OR_FILE'"),
+    (["sweep", "bunt"], "Missing option '--grid'"),
+    (["show", "bunt", "--format", "xml"], "Invalid value for '--format'"),
+    (["frobnicate"], "No such command 'frobnicate'"),
+    (["submit", "bunt", "--priority", "high"], "'high' is not a valid integer"),
+])
+def test_usage_errors_exit_2_with_the_usage(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("Usage: costate") and message in err, err
+
+
+def test_help_loads_no_command_module():
+    """The commands' modules (the problems package, httpx, rich) are imported when a command runs:
+    ``costate --help`` stays instant."""
+    code = ("import sys; from service.cli import main; main(['--help']); main(['submit', '--help']); "
+            "print(sorted(m for m in ('problems', 'httpx', 'uvicorn', 'rich', 'numpy', 'service.cli.remote') "
+            "if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.splitlines()[-1] == "[]", done.stdout + done.stderr
