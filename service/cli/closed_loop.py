@@ -70,7 +70,11 @@ def cmd_closed_loop(args: Any) -> int:
     from solvers import run_closed_loop  # here: CasADi takes a second to load, and only a flight needs it
 
     bar = ProgressBar(enabled=not args.quiet)
-    solution = run_closed_loop(spec, loop, case.parameters, case.options, progress=bar.update)
+    try:
+        solution = run_closed_loop(spec, loop, case.parameters, case.options, progress=bar.update)
+    except BaseException:
+        bar.close()  # the terminal gets its cursor back
+        raise
     bar.close(solved=solution.status == "optimal")
     if args.json:
         Path(args.json).write_text(solution.model_dump_json(indent=1))

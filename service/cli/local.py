@@ -63,9 +63,11 @@ def cmd_solve(args: Any) -> int:
     bar = ProgressBar(enabled=not args.quiet)
     try:
         solution = solve(spec, parameters=parameters, options=options, progress=bar.update)
-    except SpecError as err:
-        bar.close()
-        return print_issues(err)
+    except BaseException as err:
+        bar.close()  # (on any exception: the terminal gets its cursor back)
+        if isinstance(err, SpecError):
+            return print_issues(err)
+        raise
     bar.close(solved=solution.solved)
     text = solution.model_dump_json(indent=1 if args.out else None)
     if args.out:
