@@ -554,7 +554,8 @@ class Viewer:
                 handle.title = panel.title
                 handle.series = tuple(series)
                 handle.scales = scales
-                handle.axes = axes
+                if handle.axes != axes:  # (new ticks only when the ranges moved: each change redraws the plot)
+                    handle.axes = axes
                 handle.data = data
         for key in list(self.panel_handles):
             if key not in keep:
