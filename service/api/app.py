@@ -23,6 +23,7 @@ from fastapi import APIRouter, FastAPI, Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
 from fastapi_offline import FastAPIOffline
+from pydantic import BaseModel
 from sqlalchemy.exc import OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -122,6 +123,13 @@ class BodyLimit:
         response = problem_response(413, "Content too large", f"the body has more than {self.limit} bytes",
                                     type_="urn:costate:error:too-large", headers={"Connection": "close"})
         await response(scope, receive, send)
+
+
+def _body_model(request: Request) -> type[BaseModel] | None:
+    """The pydantic model of the matched route's body (``JobRequest``), for "did you mean" hints."""
+    field = getattr(request.scope.get("route"), "body_field", None)
+    model = getattr(getattr(field, "field_info", None), "annotation", None)
+    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
 
 
 def create_app(settings: Settings | None = None, *, executor: Executor | None = None) -> FastAPI:
@@ -247,7 +255,7 @@ def _exception_handlers(app: FastAPI) -> None:
                     why += f" at character {at[0] + 1}"
                 return error_response(MalformedBody(f"the body is not valid JSON: {why}",
                                                     errors=[{"path": "body", "message": why}]))
-        items = validation_items(err.errors())
+        items = validation_items(err.errors(), model=_body_model(request))
         n = len(items)
         return problem_response(422, "Invalid request", f"the request has {n} problem{'s' if n != 1 else ''}",
                                 type_="urn:costate:error:invalid-request", errors=items)

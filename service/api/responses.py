@@ -5,8 +5,10 @@ from __future__ import annotations
 from typing import Any, Iterable
 
 from problems.issues import format_path
+from problems.schema_issues import unknown_field
 
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel
 
 from ..errors import ServiceError, status_type
 
@@ -48,11 +50,19 @@ def location(loc: Iterable[Any], body: bool = True) -> str:
     return format_path(parts)
 
 
-def validation_items(errors: Iterable[dict[str, Any]], body: bool = True) -> list[dict[str, str]]:
-    """pydantic's errors as the service's ``errors`` items: a path and a message each."""
+def validation_items(errors: Iterable[dict[str, Any]], body: bool = True,
+                     model: type[BaseModel] | None = None) -> list[dict[str, str]]:
+    """pydantic's errors as the service's ``errors`` items: a path and a message each; an unknown
+    field of the body with a "did you mean" among ``model``'s fields (the request's body model)."""
     items = []
     for e in errors:
-        msg = "unknown field" if e.get("type") == "extra_forbidden" else str(e.get("msg", "invalid"))
+        loc = tuple(e.get("loc", ()))
+        if e.get("type") == "extra_forbidden" and model is not None and (not body or loc[:1] == ("body",)):
+            msg = unknown_field(loc[1:] if body else loc, model)
+        elif e.get("type") == "extra_forbidden":
+            msg = "unknown field"
+        else:
+            msg = str(e.get("msg", "invalid"))
         msg = msg.removeprefix("Value error, ")
         items.append({"path": location(e.get("loc", ()), body), "message": msg})
     return items

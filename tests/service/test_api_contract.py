@@ -219,6 +219,19 @@ def test_validate_lists_every_issue_and_stores_nothing(idle):
         assert len(c.get("/jobs", params={"limit": 200}).json()["items"]) == before
 
 
+def test_an_unknown_request_field_gets_a_did_you_mean(idle):
+    with idle.client() as c:
+        body = problem(c.post("/jobs", json={"problem": "bunt", "optoins": {}}), 422, "invalid-request")
+        assert body["errors"] == [{"path": "optoins", "message": "unknown field (did you mean 'options'?)"}]
+        body = problem(c.post("/sweeps", json={"problem": "bunt", "grid": {"W": [0, 1]}, "output": []}), 422,
+                       "invalid-request")
+        assert body["errors"] == [{"path": "output", "message": "unknown field (did you mean 'outputs'?)"}]
+        r = c.post("/validate", json={"problem": "bunt", "parameter": {"W": 1}}).json()
+        assert r["issues"] == [{"path": "parameter", "message": "unknown field (did you mean 'parameters'?)"}]
+        assert problem(c.post("/jobs", json={"problem": "bunt", "colour": 1}), 422,
+                       "invalid-request")["errors"] == [{"path": "colour", "message": "unknown field"}]
+
+
 # ------------------------------------------------------------------ item 5 without solving
 def test_queue_position_follows_priority_then_age(idle):
     with idle.client() as c:

@@ -64,7 +64,7 @@ async def validate_request(request: Request, body: Annotated[dict[str, Any], Bod
         req = JobRequest.model_validate(wrapped)
         raw = req.model_dump(mode="json", exclude_unset=True)
     except ValidationError as err:
-        return _report(name, validation_items(err.errors(), body=False), bare)
+        return _report(name, validation_items(err.errors(), body=False, model=JobRequest), bare)
     except (ValueError, RecursionError):
         return _report(name, [{"path": "", "message": "nested too deeply"}], bare)
     assert rt.checks is not None
