@@ -140,9 +140,10 @@ class Client:
         return self._get(f"/jobs/{job_id}/log", params={"offset": offset}).text
 
     def solution(self, job_id: str, *, format: Literal["json", "csv"] = "json", t: str | Sequence[float] | None = None,
-                 phase: str | None = None, partial: bool = False) -> Any:
-        """A :class:`problems.Solution`; with ``t`` the samples as a dict; with ``format="csv"`` text."""
-        r = self._solution(job_id, format, t, phase, partial)
+                 phase: str | None = None, partial: bool = False, layout: Literal["table", "blocks"] = "table") -> Any:
+        """A :class:`problems.Solution`; with ``t`` the samples as a dict; with ``format="csv"`` text (one
+        table with a phase column, or with ``layout="blocks"`` a table per phase)."""
+        r = self._solution(job_id, format, t, phase, partial, layout)
         if format == "csv":
             return r.text
         if t is not None:
@@ -150,13 +151,16 @@ class Client:
         return Solution.model_validate_json(r.content)
 
     def solution_text(self, job_id: str, *, format: Literal["json", "csv"] = "json", t: str | None = None,
-                      phase: str | None = None, partial: bool = False) -> str:
+                      phase: str | None = None, partial: bool = False,
+                      layout: Literal["table", "blocks"] = "table") -> str:
         """The solution (or its samples) as the service sent it: JSON or CSV text."""
-        return self._solution(job_id, format, t, phase, partial).text
+        return self._solution(job_id, format, t, phase, partial, layout).text
 
     def _solution(self, job_id: str, format: str, t: str | Sequence[float] | None, phase: str | None,
-                  partial: bool) -> httpx.Response:
+                  partial: bool, layout: str = "table") -> httpx.Response:
         params: dict[str, Any] = {"format": format}
+        if format == "csv" and layout != "table":
+            params["layout"] = layout
         if t is not None:
             params["t"] = t if isinstance(t, str) else ",".join(repr(float(x)) for x in t)
         if phase:

@@ -26,6 +26,7 @@ Scene tree (names the browser tests look for)::
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
 import logging
@@ -617,8 +618,9 @@ class Viewer:
             return f"{slug}.json", text.encode()
         if self.csv is None:
             return None
-        parts = [(f"# job: {j}\n" if len(bodies) > 1 else "") + self.csv(b) for j, b in bodies]
-        return f"{slug}.csv", "\n".join(parts).encode()
+        if len(bodies) == 1:
+            return f"{slug}.csv", self.csv(bodies[0][1]).encode()
+        return f"{slug}.csv", joined_csv([(j, self.csv(b)) for j, b in bodies]).encode()
 
     def _download(self, event: Any, fmt: str) -> None:
         client = getattr(event, "client", None)
@@ -688,3 +690,20 @@ class Viewer:
         return {"jobs": [s.job_id for s in self.sources], "clients": self.clients, "port": self.port,
                 "updates": self.updates, "time": self.time, "playing": self.playing,
                 "documents": [s.kind for s in self.sources], "created_at": self.created}
+
+
+def joined_csv(tables: Sequence[tuple[str, str]]) -> str:
+    """Several jobs' tidy CSV tables (each with its own header) as one, a ``job`` column first and
+    the union of their columns (in the order first met; a cell empty where a job has no such column)."""
+    rows: list[tuple[str, dict[str, str]]] = []
+    columns: dict[str, None] = {}
+    for job, text in tables:
+        reader = csv.DictReader(io.StringIO(text))
+        columns.update(dict.fromkeys(reader.fieldnames or []))
+        rows += [(job, row) for row in reader]
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["job", *columns])
+    for job, row in rows:
+        writer.writerow([job, *(row.get(c, "") for c in columns)])
+    return out.getvalue()

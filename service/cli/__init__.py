@@ -156,6 +156,8 @@ def _status(**options: Any) -> int:
 @click.option("--format", type=click.Choice(["json", "csv"]), default="json", show_default=True)
 @click.option("--t", help="sample times: 0,0.5,1 or start:stop:count")
 @click.option("--phase", help="only this phase")
+@click.option("--layout", type=click.Choice(["table", "blocks"]), default="table", show_default=True,
+              help="CSV: one table with a phase column, or a table per phase")
 @click.option("--partial", is_flag=True, help="the latest mesh's document of a running job")
 @click.option("--out", metavar="FILE", help="write here instead of stdout")
 @_remote

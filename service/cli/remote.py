@@ -194,7 +194,8 @@ def cmd_status(args: Any) -> int:
 
 def cmd_fetch(args: Any) -> int:
     text, code = _ask(args, lambda api: api.solution_text(args.id, format=args.format, t=args.t or None,
-                                                          phase=args.phase, partial=args.partial))
+                                                          phase=args.phase, partial=args.partial,
+                                                          layout=args.layout))
     if text is None:
         return code
     if args.out:

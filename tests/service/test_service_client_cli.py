@@ -65,6 +65,8 @@ def test_cli_submit_wait_status_fetch_cancel(server, tmp_path):
     out = tmp_path / "bd.csv"
     r = costate("fetch", job_id, "--format", "csv", "--out", str(out), "--server", server.url)
     assert r.returncode == 0 and out.read_text().startswith("phase,time,")
+    r = costate("fetch", job_id, "--format", "csv", "--layout", "blocks", "--server", server.url)
+    assert r.returncode == 0 and r.stdout.startswith("# phase: main\ntime,")
     r = costate("fetch", job_id, "--server", server.url)
     assert r.returncode == 0 and json.loads(r.stdout)["status"] in ("optimal", "acceptable")
 
