@@ -8,12 +8,11 @@ final state or when the job is no longer visible to the caller.
 from __future__ import annotations
 
 import asyncio
-import time
 from typing import Any, AsyncIterator, Callable, Mapping
 
 from fastapi import Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import StreamingResponse
+from sse_starlette import EventSourceResponse, ServerSentEvent
 
 from ..errors import RateLimited
 from ..jsonsafe import dumps
@@ -21,7 +20,10 @@ from ..resources import iso
 from ..status import TERMINAL
 from .deps import Runtime
 
-HEADERS = {"Cache-Control": "no-cache", "X-Accel-Buffering": "no", "Connection": "keep-alive"}
+#: (sse-starlette sets Cache-Control and X-Accel-Buffering itself)
+HEADERS = {"Connection": "keep-alive"}
+#: SSE's line separator: a bare newline, as the stream always had (the spec allows \r\n too)
+SEPARATOR = "\n"
 
 # One event of a text/event-stream, for the events endpoints' OpenAPI (how OpenAPI tools read
 # such a stream: event by event).
@@ -36,11 +38,11 @@ def resume_from(request: Request, last_event_id: int | None) -> int:
     return max(last_event_id or 0, int(header) if header.isdigit() and len(header) < 20 else 0)
 
 
-def sse_message(job_id: str, event: Mapping[str, Any]) -> str:
+def sse_message(job_id: str, event: Mapping[str, Any]) -> ServerSentEvent:
     """One stored event as a Server-Sent Event: its id, its kind as the event name, its data with
     the job and the time."""
     data = {"kind": event["kind"], "job": job_id, "time": iso(event["created_at"]), **event["data"]}
-    return f"id: {event['id']}\nevent: {event['kind']}\ndata: {dumps(data)}\n\n"
+    return ServerSentEvent(dumps(data), id=str(event["id"]), event=event["kind"], sep=SEPARATOR)
 
 
 def is_final(event: Mapping[str, Any]) -> bool:
@@ -149,8 +151,9 @@ class Watches:
             await asyncio.sleep(poll)
 
 
-class _Stream(StreamingResponse):
-    """A stream that gives back its slot however it ends (also when it never starts)."""
+class _Stream(EventSourceResponse):
+    """sse-starlette's stream (it ends the generator when the client goes or the server stops, and
+    sends the keep-alive comments), giving back its slot however it ends (also when it never starts)."""
 
     def __init__(self, content: Any, release: Callable[[], None], **kw: Any):
         super().__init__(content, **kw)
@@ -163,8 +166,8 @@ class _Stream(StreamingResponse):
             self.release()
 
 
-def event_stream(rt: Runtime, request: Request, *, job_id: str, seq: int, tenant: str, start: int,
-                 decorate: Callable[[dict[str, Any]], dict[str, Any]] = lambda ev: ev) -> StreamingResponse:
+def event_stream(rt: Runtime, *, job_id: str, seq: int, tenant: str, start: int,
+                 decorate: Callable[[dict[str, Any]], dict[str, Any]] = lambda ev: ev) -> EventSourceResponse:
     """The job's events after ``start`` as a stream.  Events come from the job's one poller
     (:class:`Watches`); a stream that resumes from before the poller's buffer reads its backlog
     from the store first.  Counted against the tenant's ``sse_max_streams`` (429 beyond)."""
@@ -180,11 +183,11 @@ def event_stream(rt: Runtime, request: Request, *, job_id: str, seq: int, tenant
             released = True
             watches.close(tenant)
 
-    async def stream() -> AsyncIterator[str]:
-        last, quiet_since = start, time.monotonic()
+    async def stream() -> AsyncIterator[ServerSentEvent]:
+        last = start
         w = watches.join(job_id, tenant, seq, start)
         try:
-            yield "retry: 2000\n\n"
+            yield ServerSentEvent(retry=2000, sep=SEPARATOR)
             while not rt.stopping.is_set():
                 changed = w.changed
                 batch = w.after(last)
@@ -200,20 +203,16 @@ def event_stream(rt: Runtime, request: Request, *, job_id: str, seq: int, tenant
                     if is_final(ev):
                         return
                 if batch:
-                    quiet_since = time.monotonic()
                     continue
-                if (w.terminal and last >= w.latest) or await request.is_disconnected():
+                if w.terminal and last >= w.latest:
                     return
-                if time.monotonic() - quiet_since >= keepalive:
-                    quiet_since = time.monotonic()
-                    yield ": keep-alive\n\n"
-                wait = max(0.05, min(1.0, keepalive - (time.monotonic() - quiet_since)))
-                try:
-                    await asyncio.wait_for(changed.wait(), wait)
+                try:  # (a second at most: rt.stopping is looked at again)
+                    await asyncio.wait_for(changed.wait(), 1.0)
                 except asyncio.TimeoutError:
                     pass
         finally:
             watches.leave(job_id, tenant, seq, w)
             release()
 
-    return _Stream(stream(), release, media_type="text/event-stream", headers=HEADERS)
+    return _Stream(stream(), release, headers=HEADERS, ping=keepalive, sep=SEPARATOR,
+                   ping_message_factory=lambda: ServerSentEvent(comment="keep-alive", sep=SEPARATOR))

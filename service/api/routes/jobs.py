@@ -314,7 +314,7 @@ async def events(job_id: JobId, request: Request, who: str = Depends(tenant),
     start = last_event_id or 0
     if last_event_id_header and last_event_id_header.strip().isdigit():
         start = max(start, int(last_event_id_header.strip()))
-    return event_stream(rt, request, job_id=job_id, seq=job["seq"], tenant=who, start=start)
+    return event_stream(rt, job_id=job_id, seq=job["seq"], tenant=who, start=start)
 
 
 def _chunks(text: str, size: int = 1 << 16):

@@ -173,6 +173,6 @@ async def events(sweep_id: SweepId, request: Request, who: str = Depends(tenant)
                  last_event_id: Annotated[int | None, Query(ge=0)] = None):
     rt = runtime(request)
     sweep = await run_in_threadpool(_sweep_or_404, rt, sweep_id, who)
-    return event_stream(rt, request, job_id=sweep["unit"]["id"], seq=sweep["unit_seq"], tenant=who,
+    return event_stream(rt, job_id=sweep["unit"]["id"], seq=sweep["unit_seq"], tenant=who,
                         start=resume_from(request, last_event_id),
                         decorate=lambda ev: {**ev, "data": {**ev["data"], "sweep": sweep_id}})
