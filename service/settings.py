@@ -87,6 +87,14 @@ class Settings(BaseSettings):
                                                 "'dask://HOST:PORT' (a Dask distributed scheduler).")
     fork_server: bool = Field(True, description="Fork solve processes from a per-worker process that has the "
                                                 "solver loaded (fast); false: a fresh interpreter per solve.")
+    shared_nlps: bool = Field(True, description="The fork server builds again, after a job, the models and NLPs "
+                                                "the job built, so that later jobs of the same structure and tenant "
+                                                "inherit them built (needs fork_server).")
+    shared_nlp_max: int = Field(8, ge=1, le=256, description="Structures (model and its NLPs) a fork server holds "
+                                                             "built; the least recently learned go first.")
+    shared_nlp_memory_mb: int = Field(1024, ge=64, description="A fork server whose resident memory grows past "
+                                                               "this [MiB] is replaced by a fresh one (its forks "
+                                                               "count its memory in their address-space limit).")
 
     # --- limits of the API
     max_request_bytes: int = Field(4_000_000, ge=1000, description="Largest request body.")

@@ -72,14 +72,18 @@ class Zygote:
         mine, theirs = socket.socketpair()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "service.workers.zygote", "--socket-fd", str(theirs.fileno()),
-             "--memory-mb", str(cfg.job_memory_mb)], pass_fds=(theirs.fileno(),), env=child_env(cfg),
-            stdin=subprocess.DEVNULL)
+             "--memory-mb", str(cfg.job_memory_mb),
+             "--max-structures", str(getattr(cfg, "shared_nlp_max", 8))], pass_fds=(theirs.fileno(),),
+            env=child_env(cfg), stdin=subprocess.DEVNULL)
         theirs.close()
         self.sock = mine
         self.buffer = b""
         self.ready = False
         self.forked: list[int] = []
         self.exits: dict[int, int] = {}
+        self.learning = 0  # learn requests not yet answered (forks wait behind them)
+        self.held = 0  # structures it holds built
+        self.rss_mb = 0.0  # its resident memory after its last build
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -106,6 +110,9 @@ class Zygote:
                     self.forked.append(int(msg["pid"]))
                 elif "exit" in msg:
                     self.exits[int(msg["exit"])] = int(msg["status"])
+                elif "learned" in msg:
+                    self.learning = max(0, self.learning - 1)
+                    self.held, self.rss_mb = int(msg["held"]), float(msg["rss_mb"])
             timeout = 0.0
 
     def wait_ready(self, timeout: float = 120.0) -> bool:
@@ -114,8 +121,15 @@ class Zygote:
             self.pump(0.1)
         return self.ready
 
+    def learn(self, recipes: list[dict[str, Any]]) -> None:
+        """Have it build what a job built (:func:`solvers.cache.recipes`); answered later."""
+        self.sock.sendall(json.dumps({"op": "learn", "recipes": recipes}, separators=(",", ":")).encode() + b"\n")
+        self.learning += 1
+
     def fork(self, fds: list[int], timeout: float = 10.0) -> int:
         socket.send_fds(self.sock, [b'{"op":"fork"}\n'], fds)
+        if self.learning:  # it builds first
+            timeout += 300.0
         deadline = time.monotonic() + timeout
         while not self.forked:
             if time.monotonic() > deadline or not self.alive():

@@ -87,6 +87,42 @@ def preload() -> None:
         pass
 
 
+WARM_UP = {"name": "warm-up", "phases": [{
+    "name": "p", "time": {"t0": 0, "tf": 1}, "states": {"x": {"initial": 0, "final": 1}}, "controls": {"u": {}},
+    "dynamics": {"x": "u"}, "integrals": {"energy": "u^2"}, "mesh": {"intervals": 2, "points": 3}}],
+    "objective": {"minimize": "p.energy"}, "options": {"mesh": {"max_iterations": 0}}}
+
+
+def warm_up() -> None:
+    """One tiny solve in the fork server, then its model dropped: what every first solve of a
+    process pays once (IPOPT's and MUMPS's libraries loaded, CasADi's plugins and first-call
+    set-up) is then paid before any job, and every fork inherits it done."""
+    try:
+        from problems import validate
+        from solvers import cache, solve
+
+        solve(validate(WARM_UP))
+        cache.clear()
+        for k in cache.stats:
+            cache.stats[k] = 0
+    except Exception:
+        pass
+
+
+def built(channel: Channel) -> None:
+    """Tell the worker what this solve built (for its fork server to build again, when it shares
+    built NLPs) and write what it found built to the log."""
+    try:
+        from solvers import cache
+    except Exception:
+        return
+    s = cache.stats
+    print(f"costate: built models and NLPs: {s['models_built']} models and {s['transcriptions_built']} NLPs built "
+          f"here, {s['models_reused']} models and {s['transcriptions_reused']} NLPs found built", flush=True)
+    new = s["models_built"] + s["transcriptions_built"] > 0
+    channel.send({"kind": "built", "stats": dict(s), "recipes": cache.recipes() if new else []})
+
+
 def serve_one(channel: Channel, memory_mb: int) -> int:
     """Announce readiness, read one job from stdin, solve it, send the outcome; the exit status."""
     channel.send({"kind": "ready", "pid": os.getpid()})
@@ -109,6 +145,7 @@ def serve_one(channel: Channel, memory_mb: int) -> int:
             traceback.print_exc()
         channel.send(message)
         return 2
+    built(channel)
     channel.send_raw('{"kind":"result","solution":' + solution.model_dump_json() + "}")
     return 0
 
@@ -126,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run(job: dict[str, Any], channel: Channel):
+    if job.get("scope"):  # models built for another scope (tenant) in the fork server are not ours
+        from solvers import cache
+
+        cache.set_scope(str(job["scope"]))
     if "sweep" in job:  # a sweep's members, by continuation in this one process
         return run_sweep(job, channel)
     spec = validate(job["spec"])

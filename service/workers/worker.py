@@ -12,6 +12,7 @@ and re-queues the job.  One job's run is a :class:`JobRun`.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import os
@@ -86,6 +87,9 @@ class WorkerConfig:
     step_events_per_second: float = 4.0
     max_log_bytes: int = 5_000_000
     fork_server: bool = True
+    shared_nlps: bool = True
+    shared_nlp_max: int = 8
+    shared_nlp_memory_mb: int = 1024
 
     @classmethod
     def from_settings(cls, s: Any) -> "WorkerConfig":
@@ -94,7 +98,8 @@ class WorkerConfig:
                    job_wall_time=s.job_wall_time, job_memory_mb=s.job_memory_mb,
                    solve_processes=s.solve_process_share(), term_grace=s.term_grace,
                    shutdown_grace=s.shutdown_grace, nlp_events_per_second=s.nlp_events_per_second,
-                   max_log_bytes=s.max_log_bytes, fork_server=s.fork_server)
+                   max_log_bytes=s.max_log_bytes, fork_server=s.fork_server, shared_nlps=s.shared_nlps,
+                   shared_nlp_max=s.shared_nlp_max, shared_nlp_memory_mb=s.shared_nlp_memory_mb)
 
 
 class Worker:
@@ -126,6 +131,11 @@ class Worker:
         if self.cfg.fork_server:
             if self.zygote is not None and not self.zygote.alive():
                 log.error("the fork server died (%s); starting another", self.zygote.proc.returncode)
+                self.zygote.close()
+                self.zygote = None
+            if self.zygote is not None and self.zygote.rss_mb > self.cfg.shared_nlp_memory_mb:
+                log.info("the fork server holds %.0f MiB (%d structures built); starting a fresh one",
+                         self.zygote.rss_mb, self.zygote.held)
                 self.zygote.close()
                 self.zygote = None
             if self.zygote is None:
@@ -201,7 +211,19 @@ class Worker:
 
     # ------------------------------------------------------------ one job
     def run_job(self, job: dict[str, Any], child: SolveChild) -> None:
-        JobRun(self, job, child).run()
+        run = JobRun(self, job, child)
+        run.run()
+        if run.recipes and self.cfg.shared_nlps and self.zygote is not None and self.zygote.alive():
+            try:
+                self.zygote.learn(run.recipes)
+            except OSError:
+                log.exception("could not hand the fork server what job %s built", job["id"])
+
+
+def scope_of(job: dict[str, Any]) -> str:
+    """The scope of the models a job's solve builds and finds built (:func:`solvers.cache.set_scope`):
+    its tenant's, hashed (a fork server holds several tenants' models; none serves another's)."""
+    return hashlib.sha256(str(job.get("tenant", "")).encode()).hexdigest()[:24]
 
 
 Outcome = tuple[str, "dict[str, Any] | None", "dict[str, Any] | None", "str | None"]
@@ -229,6 +251,7 @@ class JobRun:
         self.throttled = {"nlp": Throttled(self.cfg.nlp_events_per_second),
                           "step": Throttled(self.cfg.step_events_per_second)}
         self.outcome: Outcome | None = None
+        self.recipes: list[dict[str, Any]] = []  # what the solve built (for the fork server to keep)
         self.lost = False
         # A sweep's members, solved by this one process: their messages go to the member jobs.
         self.relay = SweepRelay(self.store, worker.owner, job, self.cfg.nlp_events_per_second, self.progress) \
@@ -271,7 +294,7 @@ class JobRun:
         members (``"sweep"``) or the solution that warm-starts it (``"warm_start"``)."""
         job = self.job
         payload: dict[str, Any] = {"spec": job["spec"], "parameters": job["parameters"], "options": self.options,
-                                   "closed_loop": job.get("closed_loop")}
+                                   "closed_loop": job.get("closed_loop"), "scope": scope_of(job)}
         if self.relay is not None:
             payload["sweep"] = self.relay.payload()
         if job.get("warm_start"):
@@ -313,6 +336,9 @@ class JobRun:
                 doc = json.dumps(msg.pop("solution"), separators=(",", ":"))
                 msg["live_solution"] = True
             self.forward(kind, msg, doc)
+        elif kind == "built":
+            if isinstance(msg.get("recipes"), list):
+                self.recipes = msg["recipes"]
         elif kind == "result":
             self.outcome = self._result(msg.get("solution") or {})
         elif kind == "error":

@@ -13,7 +13,16 @@ descriptors passed with SCM_RIGHTS):
 * worker -> zygote: ``{"op": "fork"}`` with three descriptors: the child's
   stdin, its progress channel and its log file;
 * zygote -> worker: ``{"pid": N}`` for each fork, ``{"exit": N, "status": S}``
-  when a child ends (``S`` as ``Popen.returncode``: negative for a signal).
+  when a child ends (``S`` as ``Popen.returncode``: negative for a signal);
+* worker -> zygote: ``{"op": "learn", "recipes": [...]}`` (no descriptors): build
+  again the models and NLPs a finished job built (:func:`solvers.cache.recipes`,
+  the job's spec validated again), so that later forks inherit them built; at most
+  ``--max-structures`` are held, the least recently learned dropped first.  The
+  zygote answers ``{"learned": N, "held": M, "rss_mb": R}``; forks asked for
+  meanwhile wait for the build (a job of that structure would have built it anyway).
+  Models are kept per tenant (:func:`solvers.cache.set_scope`): a fork finds only
+  its own tenant's.  A build that leaves a thread behind ends the zygote (forking
+  with threads can deadlock); the worker starts a fresh one.
 
 When the worker goes away (the socket closes) the zygote kills its children
 and exits.
@@ -59,15 +68,59 @@ def child(fds: list[int], memory_mb: int) -> None:
         sp._exit(code)
 
 
+def threads() -> int:
+    """This process's threads, native ones included (a C library's pool is not in ``threading``)."""
+    try:
+        return len(os.listdir("/proc/self/task"))
+    except OSError:
+        return threading.active_count()
+
+
+def resident_mb() -> float:
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def learn(recipes: list, max_structures: int) -> int:
+    """Build what a job built (see the module's docstring); the structures built."""
+    from solvers import cache
+
+    n = 0
+    for recipe in recipes:
+        try:
+            key = cache.build_recipe(recipe)
+        except Exception:  # a spec that no longer validates, a build that fails: nothing to keep
+            traceback.print_exc()
+            continue
+        n += 1
+        LEARNED.pop(key, None)
+        LEARNED[key] = None
+    while len(LEARNED) > max_structures:
+        cache.forget(next(iter(LEARNED)))
+        LEARNED.pop(next(iter(LEARNED)))
+    for k in cache.stats:  # a fork counts its own builds
+        cache.stats[k] = 0
+    return n
+
+
+#: the structures learned, oldest first (what the bound drops)
+LEARNED: dict = {}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--socket-fd", type=int, required=True)
     ap.add_argument("--memory-mb", type=int, default=0)
+    ap.add_argument("--max-structures", type=int, default=8)
     args = ap.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the worker decides when we stop
     sock = socket.socket(fileno=args.socket_fd)
     sp.preload()
-    if threading.active_count() != 1:  # forking a process with threads can deadlock
+    sp.warm_up()
+    if threads() != 1:  # forking a process with threads can deadlock
         print("zygote: threads after preload; refusing to fork", file=sys.stderr)
         return 3
     sock.sendall(b'{"ready": true}\n')
@@ -84,6 +137,14 @@ def main(argv: list[str] | None = None) -> int:
                 while b"\n" in buffer:
                     line, buffer = buffer.split(b"\n", 1)
                     request = json.loads(line)
+                    if request.get("op") == "learn":
+                        n = learn(request.get("recipes") or [], args.max_structures)
+                        if threads() != 1:
+                            print("zygote: a thread after building; exiting", file=sys.stderr)
+                            return 3
+                        sock.sendall(json.dumps({"learned": n, "held": len(LEARNED),
+                                                 "rss_mb": round(resident_mb(), 1)}).encode() + b"\n")
+                        continue
                     if request.get("op") != "fork" or len(fds) != 3:
                         for fd in fds:
                             os.close(fd)

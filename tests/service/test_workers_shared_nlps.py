@@ -1,0 +1,80 @@
+"""Built NLPs that outlive a job: the fork server builds again what a job built, so that a later job
+of the same structure and tenant forks with its model and NLPs built (the job's log says what it found
+built, its document's build time is nil).  A worker hands its fork server what a job built when the job
+has ended and forks its next solve process after that, so the job submitted next inherits it; the fork server's bound drops the oldest structure; a tenant
+never finds another's; the setting switches it off.  Real ``costate serve`` processes over HTTP."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from .helpers import wait_for
+
+pytestmark = pytest.mark.solve
+
+ALICE, BOB = "alice-key-123456", "bob-key-12345678"
+
+
+def spec(name: str, power: int = 2) -> dict:
+    """A small fixed-mesh problem; ``power`` changes its structure, ``x_f`` (a parameter) only numbers."""
+    return {"name": name, "parameters": {"x_f": {"default": 1.0}},
+            "phases": [{"name": "p", "time": {"t0": 0, "tf": 1},
+                        "states": {"x": {"initial": 0, "final": "x_f", "lower": -10, "upper": 10}},
+                        "controls": {"u": {"lower": -10, "upper": 10}}, "dynamics": {"x": "u"},
+                        "integrals": {"energy": f"u^{power}"}, "mesh": {"intervals": 4, "points": 3}}],
+            "objective": {"minimize": "p.energy"},
+            "options": {"mesh": {"max_iterations": 0}, "search": {"strategy": "local"}}}
+
+
+def run(client, body: dict) -> dict:
+    job = client.post("/jobs", json=body)
+    assert job.status_code == 202, job.text
+    done = wait_for(client, job.json()["id"])
+    assert done["status"] == "succeeded", done
+    log = client.get(f"/jobs/{done['id']}/log").text
+    found = re.search(r"costate: built models and NLPs: (\d+) models and (\d+) NLPs built here, "
+                      r"(\d+) models and (\d+) NLPs found built", log)
+    assert found, log
+    doc = client.get(f"/jobs/{done['id']}/solution").json()
+    built_models, built_nlps, found_models, found_nlps = map(int, found.groups())
+    return {"built": built_models + built_nlps, "found": found_models + found_nlps, "build_s": doc["timing"]["build"],
+            "objective": doc["objective"]}
+
+
+def test_second_job_of_a_structure_finds_its_nlp_built(make_server):
+    srv = make_server(workers=1).start()
+    with srv.client() as c:
+        first = run(c, {"spec": spec("a")})
+        assert first["built"] > 0 and first["found"] == 0
+        second = run(c, {"spec": spec("a"), "parameters": {"x_f": 2.0}})
+        assert second["built"] == 0 and second["found"] > 0
+        assert second["build_s"] == 0.0
+        assert second["objective"] == pytest.approx(4 * first["objective"], rel=1e-6)  # (2 x_f)^2 against 1
+
+
+def test_tenants_do_not_share_built_nlps(make_server):
+    srv = make_server(workers=1, env={"COSTATE_API_KEYS": f'["alice={ALICE}","bob={BOB}"]'}).start()
+    alice = srv.client(headers={"X-API-Key": ALICE})
+    bob = srv.client(headers={"X-API-Key": BOB})
+    with alice, bob:
+        assert run(alice, {"spec": spec("a")})["found"] == 0
+        assert run(bob, {"spec": spec("a")})["found"] == 0  # alice's model is held, but not for bob
+        assert run(alice, {"spec": spec("a")})["found"] > 0
+        assert run(bob, {"spec": spec("a")})["found"] > 0
+
+
+def test_the_bound_drops_the_oldest_structure(make_server):
+    srv = make_server(workers=1, env={"COSTATE_SHARED_NLP_MAX": "1"}).start()
+    with srv.client() as c:
+        run(c, {"spec": spec("a", power=2)})
+        run(c, {"spec": spec("b", power=6)})  # learned after 'a': the fork server holds 'b' alone
+        assert run(c, {"spec": spec("a", power=2)})["found"] == 0
+
+
+def test_the_setting_switches_it_off(make_server):
+    srv = make_server(workers=1, env={"COSTATE_SHARED_NLPS": "false"}).start()
+    with srv.client() as c:
+        run(c, {"spec": spec("a")})
+        assert run(c, {"spec": spec("a")})["found"] == 0
