@@ -4,6 +4,10 @@ The supervisor restarts a worker that died, and reaps orphaned jobs at start
 and every ``reaper_seconds``: running jobs whose lease expired, or whose worker
 process on this host is gone, go back to the queue (or fail after
 ``max_attempts`` runs).
+
+The pool is ready once every worker has had its first solve process waiting (its
+fork server started, the solver loaded and warmed up): a job submitted to a
+ready pool starts at once, not a second or two later on a fresh server.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ class LocalPool(Executor):
         self.ctx = mp.get_context("spawn")  # never fork a process that has threads
         self.wake = self.ctx.Event()
         self.stop_event = self.ctx.Event()
+        self.primed = self.ctx.Array("b", self.size, lock=False)  # worker i had a solve process waiting
         self.procs: list[Any] = [None] * self.size
         self.host = socket.gethostname()
         self.store = Store(settings.database_url)
@@ -69,7 +74,7 @@ class LocalPool(Executor):
         self.store.close()
         # Drop the semaphores now, not at interpreter exit (the resource tracker warns about those).
         self.procs = [None] * self.size
-        self.wake = self.stop_event = None  # type: ignore[assignment]
+        self.wake = self.stop_event = self.primed = None  # type: ignore[assignment]
         gc.collect()
 
     def notify(self) -> None:
@@ -78,14 +83,15 @@ class LocalPool(Executor):
 
     def status(self) -> dict[str, Any]:
         alive = sum(1 for p in self.procs if p is not None and p.is_alive())
-        ok = alive == self.size and not self._halt.is_set()
-        return {"ready": ok, "detail": f"{alive} of {self.size} workers alive", "workers": self.size,
-                "alive": alive, "restarts": self.restarts}
+        starting = self.size - sum(1 for f in self.primed if f) if self.primed is not None else 0
+        ok = alive == self.size and not starting and not self._halt.is_set()
+        detail = f"{alive} of {self.size} workers alive" + (f", {starting} starting" if starting else "")
+        return {"ready": ok, "detail": detail, "workers": self.size, "alive": alive, "restarts": self.restarts}
 
     # ------------------------------------------------------------ internals
     def _spawn(self, i: int) -> None:
         p = self.ctx.Process(target=worker_main, name=f"costate-worker-{i}",
-                             args=(self.cfg, i, self.wake, self.stop_event, self.settings.log_level))
+                             args=(self.cfg, i, self.wake, self.stop_event, self.settings.log_level, self.primed))
         p.start()
         self.procs[i] = p
         self.started_at[i] = time.monotonic()

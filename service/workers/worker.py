@@ -103,8 +103,9 @@ class WorkerConfig:
 
 
 class Worker:
-    def __init__(self, cfg: WorkerConfig, index: int, wake: Any = None, stop: Any = None):
+    def __init__(self, cfg: WorkerConfig, index: int, wake: Any = None, stop: Any = None, primed: Any = None):
         self.cfg = cfg
+        self.primed = primed
         self.index = index
         self.wake = wake
         self.stop_event = stop
@@ -163,6 +164,8 @@ class Worker:
                     try:
                         child = self.new_child()
                         self.log_trouble_since = None
+                        if self.primed is not None:
+                            self.primed[self.index] = 1
                     except LogUnavailable as err:
                         child = None
                         self.log_unavailable(str(err))
@@ -444,11 +447,13 @@ class JobRun:
         return err
 
 
-def worker_main(cfg: WorkerConfig, index: int, wake: Any = None, stop: Any = None, log_level: str = "info") -> None:
-    """Entry point of a worker process (multiprocessing, spawn start method)."""
+def worker_main(cfg: WorkerConfig, index: int, wake: Any = None, stop: Any = None, log_level: str = "info",
+                primed: Any = None) -> None:
+    """Entry point of a worker process (multiprocessing, spawn start method); ``primed[index]`` is set
+    once its first solve process waits for a job (the pool's readiness)."""
     logging.basicConfig(level=log_level.upper(), format=f"%(asctime)s worker-{index} %(levelname)s %(message)s")
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the service stops us
-    worker = Worker(cfg, index, wake, stop)
+    worker = Worker(cfg, index, wake, stop, primed)
 
     def _term(_sig, _frame):
         worker.terminated = True
