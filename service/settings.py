@@ -82,6 +82,14 @@ class Settings(BaseSettings):
     shutdown_grace: float = Field(0.0, ge=0, description="On shutdown, seconds running solves get to finish "
                                                            "before they are ended and re-queued.")
     nlp_events_per_second: float = Field(5.0, gt=0, description="Throttle of NLP-iteration events per job.")
+    live_document_seconds: float = Field(0.25, ge=0, description="While someone follows a job (an event stream, a "
+                                         "read of its live document), its live document (the latest mesh's "
+                                         "solution) is relayed to the store at most this often [s], the latest only.")
+    unfollowed_document_seconds: float = Field(5.0, ge=0, description="The same while nobody follows the job (its "
+                                               "first live document goes at once); NLP events nobody follows are "
+                                               "kept at most once a second.")
+    relay_unlistened: bool = Field(False, description="Relay live documents and every throttled progress event "
+                                                      "even when nobody follows the job (as before issue 20).")
     max_log_bytes: int = Field(5_000_000, ge=1000, description="Solver log kept per job.")
     executor: str = Field("local", description="Where solves run: 'local' (the worker processes above) or "
                                                 "'dask://HOST:PORT' (a Dask distributed scheduler).")

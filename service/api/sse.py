@@ -1,5 +1,9 @@
 """Server-Sent Events of a job's stored event log (a job's own, or a sweep's unit).
 
+While a job has an open stream its poller marks it followed (:meth:`Store.mark_listener`), and
+only then does its worker relay live documents and every throttled progress event; a job nobody
+follows costs its worker and the store next to nothing.
+
 One stream for every events endpoint: the stored, increasing event ids are the SSE ids (so
 ``Last-Event-ID`` resumes), a keep-alive comment while nothing happens, and the stream ends after the
 final state or when the job is no longer visible to the caller.
@@ -122,6 +126,8 @@ class Watches:
 
         def read(after: int) -> tuple[bool, list[dict[str, Any]]]:
             row = store.get_job(job_id, tenant)  # first: the events read after it include its final one
+            if row is not None and row["status"] not in TERMINAL:
+                store.mark_listener(seq)  # its worker relays live documents while someone follows it
             return row is None or row["status"] in TERMINAL, store.events_after(seq, after)
 
         while not self.rt.stopping.is_set():

@@ -40,7 +40,12 @@ from .retention import MEMBER_SPEC, RetentionStore
 from .sweeps import SweepStore
 from .tables import documents, events, jobs, log_chunks
 
-NLP = "nlp"  # the document kind of a solution's NLP point (its other kinds: 'final', 'live')
+NLP = "nlp"  # the document kind of a solution's NLP point (its other kinds: 'final', 'live', LISTEN)
+#: the row that says someone follows a job (an open event stream, a read of its live document) until
+#: its ``updated_at``: its worker relays live documents only then (an empty body, never served)
+LISTEN = "listen"
+#: how long one mark of a listener holds [s] (renewed while the stream is open)
+LISTEN_SECONDS = 10.0
 DURATION_BUCKETS = (0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 300.0, 1800.0)
 
 def make_engine(url: str) -> Engine:
@@ -82,6 +87,7 @@ class IdempotencyConflict(Exception):
 class Store(SweepStore, RetentionStore):
     def __init__(self, url: str):
         self.url = url
+        self._listen_marks: dict[int, float] = {}  # job seq -> when this process last marked a listener
         self.engine = make_engine(url)
         self.dialect = self.engine.dialect.name
 
@@ -324,8 +330,35 @@ class Store(SweepStore, RetentionStore):
                                 .order_by(events.c.id).limit(limit)).all()
         return [{"id": r.id, "kind": r.kind, "data": json.loads(r.data), "created_at": r.created_at} for r in rows]
 
+    def mark_listener(self, seq: int, seconds: float = LISTEN_SECONDS) -> None:
+        """Someone follows job ``seq`` for the next ``seconds``: its worker relays live documents
+        (:meth:`listened`).  Written at most every third of ``seconds`` per job by this process."""
+        now = time.monotonic()
+        marks = self._listen_marks
+        if now - marks.get(seq, -1e9) < seconds / 3:
+            return
+        marks[seq] = now
+        if len(marks) > 10_000:
+            marks.clear()
+        try:
+            with self.write() as conn:
+                self._put_document(conn, seq, LISTEN, "", time.time() + seconds)
+        except IntegrityError:  # the job is gone
+            pass
+
+    def listened(self, seqs: list[int]) -> bool:
+        """Whether anyone follows one of these jobs now (:meth:`mark_listener`) - polled by workers."""
+        with self.read() as conn:
+            row = conn.execute(select(documents.c.job_seq).where(
+                documents.c.job_seq.in_(list(seqs)), documents.c.kind == LISTEN,
+                documents.c.updated_at > time.time()).limit(1)).first()
+        return row is not None
+
     def get_document(self, seq: int, kind: str = "final") -> tuple[str, str] | None:
-        """(body, etag) of the final or the latest mesh's solution document."""
+        """(body, etag) of the final or the latest mesh's solution document.  A read of the live
+        document marks a listener (:meth:`mark_listener`), so that later ones are relayed."""
+        if kind == "live":
+            self.mark_listener(seq)
         with self.read() as conn:
             row = conn.execute(select(documents.c.body, documents.c.etag)
                                .where(documents.c.job_seq == seq, documents.c.kind == kind)).first()
@@ -415,6 +448,18 @@ class Store(SweepStore, RetentionStore):
             if live_document is not None:
                 self._put_document(conn, seq, "live", live_document, now)
             self._event(conn, seq, kind, data, now)
+            return True
+
+    def put_live(self, seq: int, owner: str, live_document: str) -> bool:
+        """A running job's latest live document alone (one held back by the worker's rate bound);
+        ``False`` without the lease.  Only the latest is kept."""
+        now = time.time()
+        with self.write() as conn:
+            row = conn.execute(select(jobs.c.seq).where(jobs.c.seq == seq, jobs.c.lease_owner == owner,
+                                                        jobs.c.status == RUNNING)).first()
+            if row is None:
+                return False
+            self._put_document(conn, seq, "live", live_document, now)
             return True
 
     @staticmethod

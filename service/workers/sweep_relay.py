@@ -18,7 +18,17 @@ PROGRESS_FIELDS = ("stage", "mesh_max_iterations", "mesh_iteration", "nlp_iterat
 
 class SweepRelay:
     def __init__(self, store: Any, owner: str, job: dict[str, Any], nlp_events_per_second: float,
-                 unit_progress: dict[str, Any] | None = None):
+                 unit_progress: dict[str, Any] | None = None, listened: Any = lambda: True,
+                 counts: dict[str, int] | None = None, live_gaps: tuple[float, float] = (0.0, 0.0)):
+        #: whether someone follows the sweep now (its unit or a member): then a member's live document
+        #: goes at most every ``live_gaps[0]`` seconds, else every ``live_gaps[1]`` (its first at once; one
+        #: that comes sooner is dropped: the member's next mesh brings a newer one), and NLP events at most
+        #: once a second per member
+        self.listened = listened
+        self.live_gaps = live_gaps
+        self.last_live: dict[int, float] = {}
+        self.counts = counts if counts is not None else {"messages": 0, "bytes": 0, "documents": 0,
+                                                         "document_bytes": 0}
         self.unit_progress = unit_progress if unit_progress is not None else {}
         self.store, self.owner, self.unit_seq = store, owner, job["seq"]
         self.attempt = job["attempts"]
@@ -54,23 +64,37 @@ class SweepRelay:
         event = {k: v for k, v in msg.items() if k != "member"}
         prog = self.progress.setdefault(i, {})
         prog.update({k: event[k] for k in PROGRESS_FIELDS if k in event and event[k] is not None})
+        listened = self.listened()
         if kind == "nlp":
             now = time.monotonic()
-            if now - self.last_nlp.get(i, 0.0) >= self.gap:
+            if now - self.last_nlp.get(i, 0.0) >= (self.gap if listened else max(self.gap, 1.0)):
                 self.last_nlp[i] = now
                 self.pending.pop(i, None)
-                self.store.member_progress(self.unit_seq, self.owner, seq, "nlp", event, prog)
+                self._progress(seq, "nlp", event, prog)
             else:
                 self.pending[i] = event
             return True
         if i in self.pending:
-            self.store.member_progress(self.unit_seq, self.owner, seq, "nlp", self.pending.pop(i), prog)
+            self._progress(seq, "nlp", self.pending.pop(i), prog)
         doc = None
         if kind == "mesh" and isinstance(event.get("solution"), dict):
-            doc = json.dumps(event.pop("solution"), separators=(",", ":"))
-            event["live_solution"] = True
-        self.store.member_progress(self.unit_seq, self.owner, seq, str(kind or "stage"), event, prog, doc)
+            solution = event.pop("solution")
+            now = time.monotonic()
+            if now - self.last_live.get(i, -1e9) >= self.live_gaps[0 if listened else 1]:
+                self.last_live[i] = now
+                doc = json.dumps(solution, separators=(",", ":"))
+                event["live_solution"] = True
+        self._progress(seq, str(kind or "stage"), event, prog, doc)
         return True
+
+    def _progress(self, seq: int, kind: str, event: dict[str, Any], prog: dict[str, Any],
+                  doc: str | None = None) -> None:
+        self.counts["messages"] += 1
+        self.counts["bytes"] += len(json.dumps(event, default=str))
+        if doc is not None:
+            self.counts["documents"] += 1
+            self.counts["document_bytes"] += len(doc)
+        self.store.member_progress(self.unit_seq, self.owner, seq, kind, event, prog, doc)
 
     def _result(self, i: int, seq: int, sol: dict[str, Any]) -> None:
         info = sol.get("sweep") or {}

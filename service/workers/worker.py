@@ -55,8 +55,8 @@ class Throttled:
         if document is not None:
             self.document = document
 
-    def due(self, now: float) -> bool:
-        return self.pending is not None and now - self.last >= self.gap
+    def due(self, now: float, gap: float = 0.0) -> bool:
+        return self.pending is not None and now - self.last >= max(self.gap, gap)
 
     def take(self, now: float) -> tuple[dict[str, Any], str | None]:
         assert self.pending is not None
@@ -90,6 +90,9 @@ class WorkerConfig:
     shared_nlps: bool = True
     shared_nlp_max: int = 8
     shared_nlp_memory_mb: int = 1024
+    live_document_seconds: float = 0.25
+    unfollowed_document_seconds: float = 5.0
+    relay_unlistened: bool = False
 
     @classmethod
     def from_settings(cls, s: Any) -> "WorkerConfig":
@@ -99,7 +102,9 @@ class WorkerConfig:
                    solve_processes=s.solve_process_share(), term_grace=s.term_grace,
                    shutdown_grace=s.shutdown_grace, nlp_events_per_second=s.nlp_events_per_second,
                    max_log_bytes=s.max_log_bytes, fork_server=s.fork_server, shared_nlps=s.shared_nlps,
-                   shared_nlp_max=s.shared_nlp_max, shared_nlp_memory_mb=s.shared_nlp_memory_mb)
+                   shared_nlp_max=s.shared_nlp_max, shared_nlp_memory_mb=s.shared_nlp_memory_mb,
+                   live_document_seconds=s.live_document_seconds,
+                   unfollowed_document_seconds=s.unfollowed_document_seconds, relay_unlistened=s.relay_unlistened)
 
 
 class Worker:
@@ -253,12 +258,20 @@ class JobRun:
         self.progress: dict[str, Any] = {}
         self.throttled = {"nlp": Throttled(self.cfg.nlp_events_per_second),
                           "step": Throttled(self.cfg.step_events_per_second)}
+        # Live documents and every throttled event go to the store only while someone follows the job.
+        self.listened = self.cfg.relay_unlistened
+        self.live_last = -1e9  # when the last live document was relayed
+        self.live_pending: dict[str, Any] | None = None  # a newer one (not yet serialized), held until its turn
+        self.relayed = {"messages": 0, "bytes": 0, "documents": 0, "document_bytes": 0}
         self.outcome: Outcome | None = None
         self.recipes: list[dict[str, Any]] = []  # what the solve built (for the fork server to keep)
         self.lost = False
         # A sweep's members, solved by this one process: their messages go to the member jobs.
-        self.relay = SweepRelay(self.store, worker.owner, job, self.cfg.nlp_events_per_second, self.progress) \
+        self.relay = SweepRelay(self.store, worker.owner, job, self.cfg.nlp_events_per_second, self.progress,
+                                listened=lambda: self.listened, counts=self.relayed,
+                                live_gaps=(self.cfg.live_document_seconds, self.cfg.unfollowed_document_seconds)) \
             if job.get("source") == "sweep" else None
+        self.followed = [self.seq] + ([m["seq"] for m in self.relay.members] if self.relay is not None else [])
 
     def run(self) -> None:
         job_id = self.job["id"]
@@ -273,14 +286,18 @@ class JobRun:
         except (BrokenPipeError, OSError):
             pass  # the child died before the job: reported below from its exit status
         self.store.heartbeat(self.seq, self.worker.owner, self.cfg.lease_seconds, solve_pid=self.child.pid)
+        self.check_listened()
         reason = self.supervise()
         if reason is not None:
             self.child.terminate()
         else:
             self.child.proc.wait()
         self.flush(time.monotonic())
+        r = self.relayed
+        relayed = (f"costate worker: relayed to the store {r['messages']} progress messages ({r['bytes']} bytes) "
+                   f"and {r['documents']} live documents ({r['document_bytes']} bytes)\n")
         try:
-            self.store.append_log(self.seq, self.attempt, self.child.new_log_text())
+            self.store.append_log(self.seq, self.attempt, self.child.new_log_text() + relayed)
         except Exception:
             log.exception("could not store the log of job %s", job_id)
         self.settle(reason)
@@ -311,8 +328,38 @@ class JobRun:
     # ------------------------------------------------------------ dispatch
     def forward(self, kind: str, event: dict[str, Any], document: str | None = None) -> None:
         self.progress.update({k: event[k] for k in PROGRESS_FIELDS if k in event and event[k] is not None})
+        self.relayed["messages"] += 1
+        self.relayed["bytes"] += len(json.dumps(event, default=str))
+        if document is not None:
+            self.relayed["documents"] += 1
+            self.relayed["document_bytes"] += len(document)
+            if kind == "mesh":
+                self.live_last, self.live_pending = time.monotonic(), None
         if not self.store.record_progress(self.seq, self.worker.owner, kind, event, self.progress, document):
             self.lost = True
+
+    def check_listened(self) -> None:
+        if not self.cfg.relay_unlistened:
+            try:
+                self.listened = self.store.listened(self.followed)
+            except Exception:
+                log.exception("could not read whether job %s is followed", self.job["id"])
+
+    def live_gap(self) -> float:
+        """Seconds between live documents: short while someone follows the job, long otherwise
+        (the first one always goes at once, so that a reader finds one)."""
+        return self.cfg.live_document_seconds if self.listened else self.cfg.unfollowed_document_seconds
+
+    def relay_live(self, now: float) -> None:
+        """The held live document (the latest only), when its turn has come."""
+        if self.live_pending is not None and now - self.live_last >= self.live_gap() and not self.lost:
+            document = json.dumps(self.live_pending, separators=(",", ":"))
+            self.live_pending = None
+            self.relayed["documents"] += 1
+            self.relayed["document_bytes"] += len(document)
+            self.live_last = now
+            if not self.store.put_live(self.seq, self.worker.owner, document):
+                self.lost = True
 
     def flush(self, now: float) -> None:
         """Forward what the throttles hold (before an event that must follow them, and at the end)."""
@@ -336,8 +383,12 @@ class JobRun:
             self.flush(time.monotonic())
             doc = None
             if kind == "mesh" and isinstance(msg.get("solution"), dict):
-                doc = json.dumps(msg.pop("solution"), separators=(",", ":"))
-                msg["live_solution"] = True
+                solution = msg.pop("solution")
+                if time.monotonic() - self.live_last >= self.live_gap():
+                    doc = json.dumps(solution, separators=(",", ":"))
+                    msg["live_solution"] = True
+                else:  # its turn comes later, unless a newer one replaces it first
+                    self.live_pending = solution
             self.forward(kind, msg, doc)
         elif kind == "built":
             if isinstance(msg.get("recipes"), list):
@@ -371,9 +422,11 @@ class JobRun:
             for msg in child.messages(0.1):
                 self.dispatch(msg)
             now = time.monotonic()
+            slow = 0.0 if self.listened else 1.0  # events nobody follows: at most one a second
             for kind, t in self.throttled.items():
-                if t.due(now) and not self.lost:
+                if t.due(now, slow) and not self.lost:
                     self.forward(kind, *t.take(now))
+            self.relay_live(now)
             if self.lost:
                 return "lost"
             if child.eof and child.proc.poll() is not None:
@@ -386,6 +439,7 @@ class JobRun:
                 return None
             if now - last_control >= cfg.control_seconds:
                 last_control = now
+                self.check_listened()
                 owned, cancel = self.store.control(self.seq, owner)
                 if not owned:
                     return "lost"

@@ -144,7 +144,9 @@ def _check_events(events: list[dict], job_id: str) -> None:
     assert all(e["data"]["job"] == job_id for e in events)
     assert sum(1 for s in states if s in ("succeeded", "failed", "cancelled")) == 1
     meshes = [e for e in events if e["event"] == "mesh"]
-    assert meshes and all(e["data"].get("live_solution") and "solution" not in e["data"] for e in meshes)
+    # Live documents go at a bounded rate (live_document_seconds): not every mesh brings one.
+    assert meshes and all("solution" not in e["data"] for e in meshes)
+    assert any(e["data"].get("live_solution") for e in meshes)
     assert any(e["event"] == "nlp" and "objective" in e["data"] for e in events)
 
 
