@@ -1,13 +1,23 @@
-"""The service's own overhead: submit latency, queue-to-start delay, jobs per second.
+"""The service's own overhead: submit latency, queue-to-start delay, jobs per second, and real
+problems through the service against the same solves in one warm process.
 
     python bench/service_overhead.py                      # prints a table
     python bench/service_overhead.py --update BENCHMARKS.md   # also rewrites its section there
+    python bench/service_overhead.py --no-sweep           # without the (minutes long) sweep rows
 
 Starts real servers (``costate serve``) in a temporary directory on free ports:
 one without workers for the submit latency (API + store only), one with 2 workers
-for the queue-to-start delay and the throughput.  The job is a trivial problem
-(one state, one control, 2 x 3 collocation points, no mesh refinement) so that what
-is measured is the service, not the solver.
+for the queue-to-start delay and the throughput (a trivial problem: one state, one
+control, 2 x 3 collocation points, no mesh refinement, so that what is measured is
+the service, not the solver), and servers with 1 worker (so that a solve has both
+cores, as in one process) for the real problems: the bunt, F-8 and Goddard as a
+first job of their structure and a second with other parameters, with the fork
+server's built NLPs shared (the default) and without (``shared_nlps`` false), each
+against the same two solves in this process (warmed up like the fork server); and
+the Table 3 sweep (bunt, W = 0 .. 1 step 0.25) through the service against the same
+unit of work in this process, with what the worker relayed to the store, as now and
+as before issue 20 (every live document and progress event, followed or not).
+A job's time is the server's own: created -> finished.
 """
 
 from __future__ import annotations
@@ -15,6 +25,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import re
 import signal
 import socket
 import statistics
@@ -111,6 +122,137 @@ def burst(srv: "Server", n: int) -> tuple[float, float]:
     return elapsed, n / elapsed
 
 
+#: (label, first job, second job with other parameters): request bodies of POST /jobs
+def cases() -> list[tuple[str, dict, dict]]:
+    from problems import library
+
+    goddard = library.get("goddard").model_dump(mode="json", by_alias=True, exclude_none=True)
+    goddard["phases"][0]["time"]["tf"]["upper"] = 0.9
+    return [("bunt", {"problem": "bunt", "parameters": {"W": 0.5}}, {"problem": "bunt", "parameters": {"W": 0.75}}),
+            ("F-8", {"problem": "f8"}, {"problem": "f8", "parameters": {"x1_0": 0.45}}),
+            ("Goddard", {"problem": "goddard"}, {"spec": goddard})]
+
+
+def in_process_solve(body: dict) -> float:
+    from problems import library, validate
+    from solvers import solve
+
+    spec = library.get(body["problem"]) if "problem" in body else validate(body["spec"])
+    t = time.perf_counter()
+    solve(spec, parameters=body.get("parameters"))
+    return time.perf_counter() - t
+
+
+def in_process_jobs() -> dict[str, float]:
+    """The cases' two solves each, one after the other in this process, after the fork server's warm-up."""
+    from service.workers.solve_process import warm_up
+
+    warm_up()
+    out = {}
+    for label, first, second in cases():
+        out[f"{label}/first"] = in_process_solve(first)
+        out[f"{label}/second"] = in_process_solve(second)
+        print(f"in process {label}: {out[label + '/first']:.2f} s, {out[label + '/second']:.2f} s", file=sys.stderr)
+    return out
+
+
+def run_job(c: httpx.Client, body: dict) -> dict:
+    job = c.post("/jobs", json=body).json()
+    done = wait_all(c, [job["id"]])[job["id"]]
+    assert done["status"] == "succeeded", done
+    return done
+
+
+def service_jobs(tmp: Path, name: str, env: dict[str, str] | None = None) -> dict[str, float]:
+    """The cases through a fresh server with one worker: first and second job, created -> finished."""
+    out = {}
+    srv = Server(tmp / name, workers=1, env=env)
+    try:
+        with httpx.Client(base_url=srv.url, timeout=30) as c:
+            for label, first, second in cases():
+                for which, body in (("first", first), ("second", second)):
+                    done = run_job(c, body)
+                    out[f"{label}/{which}"] = ts(done["finished_at"]) - ts(done["created_at"])
+                print(f"service ({name}) {label}: {out[label + '/first']:.2f} s, {out[label + '/second']:.2f} s",
+                      file=sys.stderr)
+    finally:
+        srv.stop()
+    return out
+
+
+SWEEP_W = [0.0, 0.25, 0.5, 0.75, 1.0]
+RELAYED = re.compile(r"costate worker: relayed to the store (\d+) progress messages \((\d+) bytes\) "
+                     r"and (\d+) live documents \((\d+) bytes\)")
+
+
+def service_sweep(tmp: Path, name: str, env: dict[str, str] | None = None) -> dict[str, float]:
+    """The Table 3 sweep through a fresh server with one worker: created -> finished of its unit of
+    work, and what its worker relayed to the store (from the unit's log)."""
+    srv = Server(tmp / name, workers=1, env=env)
+    try:
+        with httpx.Client(base_url=srv.url, timeout=30) as c:
+            r = c.post("/sweeps", json={"problem": "bunt", "grid": {"W": SWEEP_W}, "outputs": ["objective"]})
+            r.raise_for_status()
+            sid = r.json()["id"]
+            while (sw := c.get(f"/sweeps/{sid}").json())["status"] not in TERMINAL:
+                time.sleep(0.1)
+            unit = wait_all(c, [sw["unit"]["id"]])[sw["unit"]["id"]]
+            m = RELAYED.search(c.get(f"/jobs/{unit['id']}/log").text)
+    finally:
+        srv.stop()
+    out = {"seconds": ts(unit["finished_at"]) - ts(unit["created_at"])}
+    if m:
+        out.update(zip(("messages", "bytes", "documents", "document_bytes"), map(float, m.groups())))
+    print(f"sweep ({name}): {out}", file=sys.stderr)
+    return out
+
+
+def in_process_sweep() -> float:
+    from problems import library
+    from solvers import cache
+    from solvers.parallel import processes
+    from solvers.sweep import solve_sweep
+
+    cache.clear()
+    t = time.perf_counter()
+    solve_sweep(library.get("bunt"), [{"W": w} for w in SWEEP_W], processes=processes(0))
+    return time.perf_counter() - t
+
+
+def fresh_first_job(tmp: Path) -> float:
+    """Created -> claimed of the first job on a fresh server, submitted as soon as it is ready."""
+    srv = Server(tmp / "fresh-first", workers=2)
+    try:
+        with httpx.Client(base_url=srv.url, timeout=30) as c:
+            done = run_job(c, {"spec": TRIVIAL})
+    finally:
+        srv.stop()
+    return ts(done["started_at"]) - ts(done["created_at"])
+
+
+def measure_jobs(sweep: bool) -> dict[str, float]:
+    """The real problems (and the sweep) through the service against one process."""
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(prefix="costate-bench-") as tmp:
+        tmp_path = Path(tmp)
+        out["fresh_first_ms"] = fresh_first_job(tmp_path) * 1e3
+        for k, v in in_process_jobs().items():
+            out[f"proc/{k}"] = v
+        for k, v in service_jobs(tmp_path, "shared").items():
+            out[f"svc/{k}"] = v
+        for k, v in service_jobs(tmp_path, "unshared", env={"COSTATE_SHARED_NLPS": "false"}).items():
+            out[f"cold/{k}"] = v
+        if sweep:
+            out["sweep/proc"] = in_process_sweep()
+            for k, v in service_sweep(tmp_path, "sweep").items():
+                out[f"sweep/svc/{k}"] = v
+            before = {"COSTATE_RELAY_UNLISTENED": "true", "COSTATE_LIVE_DOCUMENT_SECONDS": "0",
+                      "COSTATE_UNFOLLOWED_DOCUMENT_SECONDS": "0"}
+            for k, v in service_sweep(tmp_path, "sweep-before", env=before).items():
+                out[f"sweep/before/{k}"] = v
+    return out
+
+
 def measure(n_submit: int, n_delay: int, n_burst: int, n_fresh: int) -> dict[str, float]:
     out: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="costate-bench-") as tmp:
@@ -204,13 +346,58 @@ def table(r: dict[str, float]) -> str:
     if "fresh_jobs" in r:
         rows.append((f"  the same, {int(r['fresh_jobs'])} jobs, a fresh interpreter per solve (fork_server=false)",
                      f"{r['fresh_jobs_per_second']:.2f} jobs/s ({r['fresh_seconds']:.1f} s)"))
+    if "fresh_first_ms" in r:
+        rows.append(("queue-to-start of the first job on a fresh server, submitted once /ready answers 200",
+                     f"{r['fresh_first_ms']:.1f} ms"))
     w = max(len(a) for a, _ in rows)
     lines = [f"| {'measure':{w}} | value |", f"|{'-' * (w + 2)}|-------|"]
     lines += [f"| {a:{w}} | {b} |" for a, b in rows]
     return "\n".join(lines)
 
 
+def jobs_table(r: dict[str, float]) -> str:
+    lines = ["| problem | job | in one process | through the service | service / process | "
+             "the service without shared NLPs | first job / second job (service) |",
+             "|---|---|---|---|---|---|---|"]
+    for label, _, _ in cases():
+        for which in ("first", "second"):
+            k = f"{label}/{which}"
+            speedup = (f"{r[f'svc/{label}/first'] / r[f'svc/{label}/second']:.2f}x" if which == "second" else "")
+            lines.append(f"| {label} | {which} | {r['proc/' + k]:.2f} s | {r['svc/' + k]:.2f} s | "
+                         f"{r['svc/' + k] / r['proc/' + k]:.2f}x | {r['cold/' + k]:.2f} s | {speedup} |")
+    return "\n".join(lines)
+
+
+def sweep_table(r: dict[str, float]) -> str:
+    if "sweep/proc" not in r:
+        return ""
+    lines = ["| Table 3 sweep (bunt, W = 0 .. 1 step 0.25) | value |", "|---|---|",
+             f"| the unit of work in one process (`solve_sweep`, as many processes as the service gives it) | "
+             f"{r['sweep/proc']:.2f} s |",
+             f"| through the service (1 worker), created -> finished | {r['sweep/svc/seconds']:.2f} s "
+             f"({r['sweep/svc/seconds'] / r['sweep/proc']:.2f}x) |",
+             f"| the same relaying as before issue 20 | {r['sweep/before/seconds']:.2f} s "
+             f"({r['sweep/before/seconds'] / r['sweep/proc']:.2f}x) |"]
+    for key, label in (("svc", "relayed to the store, nobody following"),
+                       ("before", "relayed to the store as before issue 20")):
+        if f"sweep/{key}/messages" in r:
+            lines.append(f"| {label}: progress messages (bytes); live documents (bytes) | "
+                         f"{r[f'sweep/{key}/messages']:.0f} ({r[f'sweep/{key}/bytes'] / 1e3:.0f} kB); "
+                         f"{r[f'sweep/{key}/documents']:.0f} ({r[f'sweep/{key}/document_bytes'] / 1e6:.2f} MB) |")
+    return "\n".join(lines)
+
+
 SECTION = "## Service overhead"
+JOBS_TEXT = ("Real problems, one server with 1 worker (a solve gets both cores, as in one process), one job at a "
+             "time: the first job of a structure, then a second with other parameters (bunt W 0.5 -> 0.75, F-8 "
+             "x1(0) 0.466 -> 0.45, Goddard tf <= 1 -> 0.9), each against the same two solves one after the other "
+             "in one process that has loaded and warmed up the solver as the fork server does. Job times are the "
+             "server's, created -> finished. The fork server builds again what a job built (`shared_nlps`); the "
+             "column without it is a second server with `COSTATE_SHARED_NLPS=false`.")
+SWEEP_TEXT = ("The Table 3 sweep as one unit of work through a server with 1 worker, against `solve_sweep` in this "
+              "process; and what the worker relayed to the store for the unit and its five members (from the "
+              "unit's log) with nobody following the sweep, now and with the relaying of before issue 20 "
+              "(`COSTATE_RELAY_UNLISTENED=true`, no rate bound on live documents).")
 
 
 def main() -> int:
@@ -219,18 +406,27 @@ def main() -> int:
     ap.add_argument("--delays", type=int, default=15)
     ap.add_argument("--burst", type=int, default=40)
     ap.add_argument("--fresh", type=int, default=16, help="jobs of the burst without the fork server (0: skip)")
+    ap.add_argument("--no-sweep", action="store_true", help="leave out the sweep rows (minutes)")
     ap.add_argument("--update", metavar="BENCHMARKS.md", help="rewrite the 'Service overhead' section of this file")
     args = ap.parse_args()
-    load = os.getloadavg()[0]
+    load = os.getloadavg()
+    started = time.perf_counter()
     r = measure(args.submits, args.delays, args.burst, args.fresh)
-    t = table(r)
+    r.update(measure_jobs(not args.no_sweep))
+    minutes = (time.perf_counter() - started) / 60
+    end_load = os.getloadavg()
+    t = table(r) + "\n\n" + jobs_table(r) + "\n\n" + sweep_table(r)
     print(t)
     if args.update:
-        body = (f"`python bench/service_overhead.py` on {datetime.now().date()}: {machine()}. Servers are real "
-                "`costate serve` processes over loopback HTTP; the job is a trivial spec (one state, 2 x 3 "
-                "collocation points, no mesh refinement), so the figures are the service's, not the solver's. "
-                f"Each solve runs in its own OS process. The machine is shared: load average {load:.1f} when "
-                "the run started.\n\n" + t)
+        body = (f"`python bench/service_overhead.py` on {datetime.now().date()} ({minutes:.1f} min): {machine()}. "
+                "Servers are real `costate serve` processes over loopback HTTP. In the first table the job is a "
+                "trivial spec (one state, 2 x 3 collocation points, no mesh refinement), so the figures are the "
+                "service's, not the solver's. Each solve runs in its own OS process, forked by its worker's fork "
+                "server. The machine is shared (2 cores, other sessions' tests running): load average "
+                f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} when the run started, {end_load[0]:.2f} {end_load[1]:.2f} "
+                f"{end_load[2]:.2f} at its end; one repetition each, so read the ratios with that in mind.\n\n"
+                + table(r) + "\n\n" + JOBS_TEXT + "\n\n" + jobs_table(r) + "\n\n" + SWEEP_TEXT + "\n\n"
+                + sweep_table(r))
         write_section(Path(args.update), f"{SECTION}\n\n{body}")
         print(f"\nwritten to {args.update}")
     return 0

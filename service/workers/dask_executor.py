@@ -130,6 +130,7 @@ def run_job_task(cfg: WorkerConfig, job: dict[str, Any], owner: str, event_name:
                 with _zygote_lock:
                     _zygotes[tid] = worker.zygote  # kept for the next job of this thread
         worker.run_job(job, child)
+        worker.learn()  # the next job of this thread forks after the fork server has built what this one built
         status = worker.store.control(seq, owner)
         return "done" if not status[0] else "running?"
     finally:

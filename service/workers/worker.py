@@ -121,6 +121,8 @@ class Worker:
         self.stopping_since: float | None = None
         self.terminated = False  # SIGTERM to this worker alone
         self.zygote: Zygote | None = None
+        self.recipes_pending: list[dict[str, Any]] = []  # what jobs built, for the fork server once idle
+        self.stale = False  # the idle solve process was forked before the fork server's latest build
         self.log_trouble_since: float | None = None  # when solve logs began to fail, if they do
 
     # ----------------------------------------------------------- lifecycle
@@ -175,6 +177,16 @@ class Worker:
                         child = None
                         self.log_unavailable(str(err))
                         continue
+                elif self.stale and (self.zygote is None or not self.zygote.alive() or not self.zygote.learning):
+                    # The fork server has built what the last jobs built: the idle solve process, forked
+                    # before that, makes way for one that inherits it.
+                    child.close()
+                    child = None
+                    self.stale = False
+                    if self.zygote is not None:
+                        log.info("solve processes now fork with %d structures built (the fork server holds "
+                                 "%.0f MiB)", self.zygote.held, self.zygote.rss_mb)
+                    continue
                 try:
                     job = self.store.claim(self.owner, self.cfg.lease_seconds)
                 except Exception:
@@ -182,6 +194,7 @@ class Worker:
                     time.sleep(self.cfg.poll_seconds)
                     continue
                 if job is None:
+                    self.learn()
                     self.idle()
                     continue
                 current, child = child, None
@@ -210,22 +223,35 @@ class Worker:
                 log.exception("claim failed")
         time.sleep(self.cfg.poll_seconds)
 
+    def learn(self) -> None:
+        """With nothing queued: hand the fork server what the last jobs built (it builds it while this
+        worker waits for jobs; one that comes meanwhile runs on the solve process already forked)."""
+        if not self.recipes_pending:
+            return
+        recipes, self.recipes_pending = self.recipes_pending, []
+        if self.zygote is None or not self.zygote.alive():
+            return
+        try:
+            self.zygote.learn(recipes)
+            self.stale = True
+        except OSError:
+            log.exception("could not hand the fork server what the last jobs built")
+
     def idle(self) -> None:
+        # While the fork server builds, look often: the idle solve process is replaced when it is done.
+        wait = min(self.cfg.poll_seconds, 0.05) if self.stale else self.cfg.poll_seconds
         if self.wake is not None:
-            if self.wake.wait(self.cfg.poll_seconds):
+            if self.wake.wait(wait):
                 self.wake.clear()
         else:
-            time.sleep(self.cfg.poll_seconds)
+            time.sleep(wait)
 
     # ------------------------------------------------------------ one job
     def run_job(self, job: dict[str, Any], child: SolveChild) -> None:
         run = JobRun(self, job, child)
         run.run()
-        if run.recipes and self.cfg.shared_nlps and self.zygote is not None and self.zygote.alive():
-            try:
-                self.zygote.learn(run.recipes)
-            except OSError:
-                log.exception("could not hand the fork server what job %s built", job["id"])
+        if run.recipes and self.cfg.shared_nlps and self.zygote is not None:
+            self.recipes_pending = (self.recipes_pending + run.recipes)[-2 * self.cfg.shared_nlp_max:]
 
 
 def scope_of(job: dict[str, Any]) -> str:

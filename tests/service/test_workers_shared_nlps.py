@@ -1,16 +1,35 @@
 """Built NLPs that outlive a job: the fork server builds again what a job built, so that a later job
 of the same structure and tenant forks with its model and NLPs built (the job's log says what it found
-built, its document's build time is nil).  A worker hands its fork server what a job built when the job
-has ended and forks its next solve process after that, so the job submitted next inherits it; the fork server's bound drops the oldest structure; a tenant
+built, its document's build time is nil).  A worker hands its fork server what jobs built when nothing
+is queued, and replaces its idle solve process once the fork server has built it (it logs that, at
+level info: the tests wait for that line); the fork server's bound drops the oldest structure; a tenant
 never finds another's; the setting switches it off.  Real ``costate serve`` processes over HTTP."""
 
 from __future__ import annotations
 
 import re
+import time
 
 import pytest
 
 from .helpers import wait_for
+
+SWAP = "solve processes now fork with"
+
+
+def learned(srv, before: int, timeout: float = 120.0) -> int:
+    """Wait until the worker has forked a solve process after one more build of its fork server."""
+    deadline = time.monotonic() + timeout
+    while True:
+        n = srv.log_path.read_text(errors="replace").count(SWAP)
+        if n > before:
+            return n
+        assert time.monotonic() < deadline, "the fork server did not build what the job built"
+        time.sleep(0.1)
+
+
+def swaps(srv) -> int:
+    return srv.log_path.read_text(errors="replace").count(SWAP)
 
 pytestmark = pytest.mark.solve
 
@@ -43,11 +62,15 @@ def run(client, body: dict) -> dict:
             "objective": doc["objective"]}
 
 
+INFO = {"COSTATE_LOG_LEVEL": "info"}
+
+
 def test_second_job_of_a_structure_finds_its_nlp_built(make_server):
-    srv = make_server(workers=1).start()
+    srv = make_server(workers=1, env=INFO).start()
     with srv.client() as c:
         first = run(c, {"spec": spec("a")})
         assert first["built"] > 0 and first["found"] == 0
+        learned(srv, 0)
         second = run(c, {"spec": spec("a"), "parameters": {"x_f": 2.0}})
         assert second["built"] == 0 and second["found"] > 0
         assert second["build_s"] == 0.0
@@ -55,26 +78,33 @@ def test_second_job_of_a_structure_finds_its_nlp_built(make_server):
 
 
 def test_tenants_do_not_share_built_nlps(make_server):
-    srv = make_server(workers=1, env={"COSTATE_API_KEYS": f'["alice={ALICE}","bob={BOB}"]'}).start()
+    srv = make_server(workers=1, env={"COSTATE_API_KEYS": f'["alice={ALICE}","bob={BOB}"]', **INFO}).start()
     alice = srv.client(headers={"X-API-Key": ALICE})
     bob = srv.client(headers={"X-API-Key": BOB})
     with alice, bob:
         assert run(alice, {"spec": spec("a")})["found"] == 0
+        n = learned(srv, 0)
         assert run(bob, {"spec": spec("a")})["found"] == 0  # alice's model is held, but not for bob
+        n = learned(srv, n)
         assert run(alice, {"spec": spec("a")})["found"] > 0
         assert run(bob, {"spec": spec("a")})["found"] > 0
 
 
 def test_the_bound_drops_the_oldest_structure(make_server):
-    srv = make_server(workers=1, env={"COSTATE_SHARED_NLP_MAX": "1"}).start()
+    srv = make_server(workers=1, env={"COSTATE_SHARED_NLP_MAX": "1", **INFO}).start()
     with srv.client() as c:
         run(c, {"spec": spec("a", power=2)})
+        n = learned(srv, 0)
+        assert run(c, {"spec": spec("a", power=2)})["found"] > 0
         run(c, {"spec": spec("b", power=6)})  # learned after 'a': the fork server holds 'b' alone
+        learned(srv, n)
         assert run(c, {"spec": spec("a", power=2)})["found"] == 0
 
 
 def test_the_setting_switches_it_off(make_server):
-    srv = make_server(workers=1, env={"COSTATE_SHARED_NLPS": "false"}).start()
+    srv = make_server(workers=1, env={"COSTATE_SHARED_NLPS": "false", **INFO}).start()
     with srv.client() as c:
         run(c, {"spec": spec("a")})
+        run(c, {"spec": spec("b", power=4)})  # (had the fork server built 'a', it would have by now)
         assert run(c, {"spec": spec("a")})["found"] == 0
+        assert swaps(srv) == 0
