@@ -59,14 +59,21 @@ def free_port() -> int:
 
 
 class Server:
-    def __init__(self, data_dir: Path, workers: int, env: dict[str, str] | None = None):
+    def __init__(self, data_dir: Path, workers: int, env: dict[str, str] | None = None, log: bool = False):
+        """``log``: the server's output (level info) in ``data_dir/server.log``, read by :meth:`swaps`."""
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port), "--data-dir", str(data_dir),
-               "--workers", str(workers), "--log-level", "warning"]
+               "--workers", str(workers), "--log-level", "info" if log else "warning"]
         env = {**os.environ, "COSTATE_SUBMIT_RATE": "1000", "COSTATE_SUBMIT_BURST": "100000", **(env or {})}
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
-                                     start_new_session=True)
+        self.log_path = Path(data_dir) / "server.log"
+        out = subprocess.DEVNULL
+        if log:
+            Path(data_dir).mkdir(parents=True, exist_ok=True)
+            out = open(self.log_path, "ab")
+        self.proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        if log:
+            out.close()
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             try:
@@ -76,6 +83,20 @@ class Server:
                 time.sleep(0.1)
         self.stop()
         raise RuntimeError("server did not start")
+
+    def swaps(self) -> int:
+        """How often a worker has replaced its idle solve process after its fork server built what jobs built."""
+        try:
+            return self.log_path.read_text(errors="replace").count("solve processes now fork with")
+        except FileNotFoundError:
+            return 0
+
+    def wait_swap(self, before: int, timeout: float = 300.0) -> float:
+        """Seconds until one more such replacement (0 at once when the server does not log)."""
+        t = time.perf_counter()
+        while self.swaps() <= before and time.perf_counter() - t < timeout:
+            time.sleep(0.05)
+        return time.perf_counter() - t
 
     def stop(self) -> None:
         self.proc.send_signal(signal.SIGTERM)
@@ -166,13 +187,19 @@ def run_job(c: httpx.Client, body: dict) -> dict:
 def service_jobs(tmp: Path, name: str, env: dict[str, str] | None = None) -> dict[str, float]:
     """The cases through a fresh server with one worker: first and second job, created -> finished."""
     out = {}
-    srv = Server(tmp / name, workers=1, env=env)
+    shared = (env or {}).get("COSTATE_SHARED_NLPS", "true") != "false"
+    srv = Server(tmp / name, workers=1, env=env, log=shared)
     try:
         with httpx.Client(base_url=srv.url, timeout=30) as c:
             for label, first, second in cases():
                 for which, body in (("first", first), ("second", second)):
+                    before = srv.swaps()
                     done = run_job(c, body)
                     out[f"{label}/{which}"] = ts(done["finished_at"]) - ts(done["created_at"])
+                    found = re.search(r"(\d+) models and (\d+) NLPs found built", c.get(f"/jobs/{done['id']}/log").text)
+                    out[f"{label}/{which}/found"] = float(int(found.group(2)) if found else -1)
+                    if shared and which == "first":  # the fork server builds it again, in the background
+                        out[f"{label}/learn"] = srv.wait_swap(before)
                 print(f"service ({name}) {label}: {out[label + '/first']:.2f} s, {out[label + '/second']:.2f} s",
                       file=sys.stderr)
     finally:
@@ -196,7 +223,8 @@ def service_sweep(tmp: Path, name: str, env: dict[str, str] | None = None) -> di
             sid = r.json()["id"]
             while (sw := c.get(f"/sweeps/{sid}").json())["status"] not in TERMINAL:
                 time.sleep(0.1)
-            unit = wait_all(c, [sw["unit"]["id"]])[sw["unit"]["id"]]
+            unit_id = sw["unit"]["id"] if isinstance(sw["unit"], dict) else sw["unit"]
+            unit = wait_all(c, [unit_id])[unit_id]
             m = RELAYED.search(c.get(f"/jobs/{unit['id']}/log").text)
     finally:
         srv.stop()
@@ -356,15 +384,17 @@ def table(r: dict[str, float]) -> str:
 
 
 def jobs_table(r: dict[str, float]) -> str:
-    lines = ["| problem | job | in one process | through the service | service / process | "
-             "the service without shared NLPs | first job / second job (service) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| problem | job | in one process | through the service | service / process | NLPs found built "
+             "| the service without shared NLPs (/ process) | first job / second job (service) |",
+             "|---|---|---|---|---|---|---|---|"]
     for label, _, _ in cases():
         for which in ("first", "second"):
             k = f"{label}/{which}"
-            speedup = (f"{r[f'svc/{label}/first'] / r[f'svc/{label}/second']:.2f}x" if which == "second" else "")
+            speedup = (f"{r[f'svc/{label}/first'] / r[f'svc/{label}/second']:.2f}x" if which == "second" else
+                       f"(then {r.get(f'svc/{label}/learn', 0):.1f} s until the fork server had built it again)")
             lines.append(f"| {label} | {which} | {r['proc/' + k]:.2f} s | {r['svc/' + k]:.2f} s | "
-                         f"{r['svc/' + k] / r['proc/' + k]:.2f}x | {r['cold/' + k]:.2f} s | {speedup} |")
+                         f"{r['svc/' + k] / r['proc/' + k]:.2f}x | {r['svc/' + k + '/found']:.0f} | "
+                         f"{r['cold/' + k]:.2f} s ({r['cold/' + k] / r['proc/' + k]:.2f}x) | {speedup} |")
     return "\n".join(lines)
 
 
@@ -392,8 +422,11 @@ JOBS_TEXT = ("Real problems, one server with 1 worker (a solve gets both cores, 
              "time: the first job of a structure, then a second with other parameters (bunt W 0.5 -> 0.75, F-8 "
              "x1(0) 0.466 -> 0.45, Goddard tf <= 1 -> 0.9), each against the same two solves one after the other "
              "in one process that has loaded and warmed up the solver as the fork server does. Job times are the "
-             "server's, created -> finished. The fork server builds again what a job built (`shared_nlps`); the "
-             "column without it is a second server with `COSTATE_SHARED_NLPS=false`.")
+             "server's, created -> finished. The fork server builds again what a job built (`shared_nlps`), in the "
+             "background once nothing is queued; the second job is submitted once the worker has replaced its "
+             "idle solve process by one forked after that build (the time it took is given). \"NLPs found "
+             "built\" is from the job's log. The column without it is a second server with "
+             "`COSTATE_SHARED_NLPS=false`.")
 SWEEP_TEXT = ("The Table 3 sweep as one unit of work through a server with 1 worker, against `solve_sweep` in this "
               "process; and what the worker relayed to the store for the unit and its five members (from the "
               "unit's log) with nobody following the sweep, now and with the relaying of before issue 20 "

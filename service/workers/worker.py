@@ -123,6 +123,7 @@ class Worker:
         self.zygote: Zygote | None = None
         self.recipes_pending: list[dict[str, Any]] = []  # what jobs built, for the fork server once idle
         self.stale = False  # the idle solve process was forked before the fork server's latest build
+        self.swapping = False  # ... and is being replaced
         self.log_trouble_since: float | None = None  # when solve logs began to fail, if they do
 
     # ----------------------------------------------------------- lifecycle
@@ -173,19 +174,22 @@ class Worker:
                         self.log_trouble_since = None
                         if self.primed is not None:
                             self.primed[self.index] = 1
+                        if self.swapping:
+                            self.swapping = False
+                            held = (self.zygote.held, self.zygote.rss_mb) if self.zygote is not None else (0, 0.0)
+                            log.info("solve processes now fork with %d structures built (the fork server holds "
+                                     "%.0f MiB)", *held)
                     except LogUnavailable as err:
                         child = None
                         self.log_unavailable(str(err))
                         continue
                 elif self.stale and (self.zygote is None or not self.zygote.alive() or not self.zygote.learning):
                     # The fork server has built what the last jobs built: the idle solve process, forked
-                    # before that, makes way for one that inherits it.
+                    # before that, makes way for one that inherits it (forked above, next time round).
                     child.close()
                     child = None
                     self.stale = False
-                    if self.zygote is not None:
-                        log.info("solve processes now fork with %d structures built (the fork server holds "
-                                 "%.0f MiB)", self.zygote.held, self.zygote.rss_mb)
+                    self.swapping = True
                     continue
                 try:
                     job = self.store.claim(self.owner, self.cfg.lease_seconds)

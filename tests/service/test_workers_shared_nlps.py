@@ -108,3 +108,14 @@ def test_the_setting_switches_it_off(make_server):
         run(c, {"spec": spec("b", power=4)})  # (had the fork server built 'a', it would have by now)
         assert run(c, {"spec": spec("a")})["found"] == 0
         assert swaps(srv) == 0
+
+
+def test_a_fork_server_past_its_memory_bound_is_replaced(make_server):
+    """``shared_nlp_memory_mb`` below what a fork server holds: it is replaced by a fresh one (which
+    holds nothing) before the next fork."""
+    srv = make_server(workers=1, env={"COSTATE_SHARED_NLP_MEMORY_MB": "64", **INFO}).start()
+    with srv.client() as c:
+        run(c, {"spec": spec("a")})
+        learned(srv, 0)
+        assert "starting a fresh one" in srv.log_path.read_text(errors="replace")
+        assert run(c, {"spec": spec("a")})["found"] == 0
