@@ -224,7 +224,8 @@ def service_sweep(tmp: Path, name: str, env: dict[str, str] | None = None) -> di
             while (sw := c.get(f"/sweeps/{sid}").json())["status"] not in TERMINAL:
                 time.sleep(0.1)
             unit_id = sw["unit"]["id"] if isinstance(sw["unit"], dict) else sw["unit"]
-            unit = wait_all(c, [unit_id])[unit_id]
+            while (unit := c.get(f"/jobs/{unit_id}").json())["status"] not in TERMINAL:  # (not in GET /jobs)
+                time.sleep(0.1)
             m = RELAYED.search(c.get(f"/jobs/{unit['id']}/log").text)
     finally:
         srv.stop()
@@ -272,6 +273,7 @@ def measure_jobs(sweep: bool) -> dict[str, float]:
             out[f"cold/{k}"] = v
         if sweep:
             out["sweep/proc"] = in_process_sweep()
+            print(f"sweep in process: {out['sweep/proc']:.2f} s", file=sys.stderr)
             for k, v in service_sweep(tmp_path, "sweep").items():
                 out[f"sweep/svc/{k}"] = v
             before = {"COSTATE_RELAY_UNLISTENED": "true", "COSTATE_LIVE_DOCUMENT_SECONDS": "0",
