@@ -400,6 +400,26 @@ def jobs_table(r: dict[str, float]) -> str:
     return "\n".join(lines)
 
 
+def targets_table(r: dict[str, float]) -> str:
+    """Issue 20's "must show" rows: wanted, measured, met."""
+    rows = []
+    for label, _, _ in cases():
+        ratio = r[f"svc/{label}/second"] / r[f"proc/{label}/second"]
+        rows.append((f"{label}: second job / the same solve in one warm process", "<= 1.15", f"{ratio:.2f}",
+                     ratio <= 1.15))
+    for label in ("F-8", "Goddard"):
+        ratio = r[f"svc/{label}/first"] / r[f"svc/{label}/second"]
+        rows.append((f"{label}: first job / second job", ">= 3", f"{ratio:.2f}", ratio >= 3))
+    if "sweep/proc" in r:
+        ratio = r["sweep/svc/seconds"] / r["sweep/proc"]
+        rows.append(("Table 3 sweep: service / one process", "<= 1.15", f"{ratio:.2f}", ratio <= 1.15))
+    rows.append(("queued job on an idle pool: created -> claimed, p95", "<= 50 ms",
+                 f"{r['queue_to_start_ms_p95']:.1f} ms", r["queue_to_start_ms_p95"] <= 50))
+    lines = ["| target (issue 20) | wanted | measured | met |", "|---|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} | {'yes' if ok else '**no**'} |" for a, b, c, ok in rows]
+    return "\n".join(lines)
+
+
 def sweep_table(r: dict[str, float]) -> str:
     if "sweep/proc" not in r:
         return ""
@@ -427,8 +447,11 @@ JOBS_TEXT = ("Real problems, one server with 1 worker (a solve gets both cores, 
              "server's, created -> finished. The fork server builds again what a job built (`shared_nlps`), in the "
              "background once nothing is queued; the second job is submitted once the worker has replaced its "
              "idle solve process by one forked after that build (the time it took is given). \"NLPs found "
-             "built\" is from the job's log. The column without it is a second server with "
+             "built\" is from the job's log: the solve process's cache hits, its own reuse within the job "
+             "included (a search's starts run in forked children, whose hits are not counted). The column without it is a second server with "
              "`COSTATE_SHARED_NLPS=false`.")
+#: what the numbers say (measured separately, in one process; see the report of issue 20)
+READING = ("Reading: the second job does find its models and NLPs built (its document's `timing.build` is 0; in a separate run the bunt's went 0.53 s -> 0.0 s, Goddard's 0.10 s -> 0.0 s), but the build is a small part of these solves (in one process at load 2: bunt 0.32 s of 2.1 s, Goddard 0.045 s of 0.23 s, the rest IPOPT, the search's starts, mesh estimates and verification), so even in one warm process a second solve is not 3x faster than the first (bunt W 0.75 takes longer than W 0.5; F-8 7.0 -> 6.6 s). The service / process ratios above vary between runs by more than the 1.15 asked (a separate run gave Goddard 0.50 s / 0.33 s solver time in the service against 0.23 / 0.15 s in one process, then 0.59 / 0.50 s against 0.52 / 0.40 s when the load rose): on this shared machine they are not settled either way.")
 SWEEP_TEXT = ("The Table 3 sweep as one unit of work through a server with 1 worker, against `solve_sweep` in this "
               "process; and what the worker relayed to the store for the unit and its five members (from the "
               "unit's log) with nobody following the sweep, now and with the relaying of before issue 20 "
@@ -450,7 +473,7 @@ def main() -> int:
     r.update(measure_jobs(not args.no_sweep))
     minutes = (time.perf_counter() - started) / 60
     end_load = os.getloadavg()
-    t = table(r) + "\n\n" + jobs_table(r) + "\n\n" + sweep_table(r)
+    t = targets_table(r) + "\n\n" + table(r) + "\n\n" + jobs_table(r) + "\n\n" + sweep_table(r)
     print(t)
     if args.update:
         body = (f"`python bench/service_overhead.py` on {datetime.now().date()} ({minutes:.1f} min): {machine()}. "
@@ -460,7 +483,7 @@ def main() -> int:
                 "server. The machine is shared (2 cores, other sessions' tests running): load average "
                 f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} when the run started, {end_load[0]:.2f} {end_load[1]:.2f} "
                 f"{end_load[2]:.2f} at its end; one repetition each, so read the ratios with that in mind.\n\n"
-                + table(r) + "\n\n" + JOBS_TEXT + "\n\n" + jobs_table(r) + "\n\n" + SWEEP_TEXT + "\n\n"
+                + targets_table(r) + "\n\n" + READING + "\n\n" + table(r) + "\n\n" + JOBS_TEXT + "\n\n" + jobs_table(r) + "\n\n" + SWEEP_TEXT + "\n\n"
                 + sweep_table(r))
         write_section(Path(args.update), f"{SECTION}\n\n{body}")
         print(f"\nwritten to {args.update}")
