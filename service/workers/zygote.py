@@ -26,6 +26,11 @@ descriptors passed with SCM_RIGHTS):
 
 When the worker goes away (the socket closes) the zygote kills its children
 and exits.
+
+Why built models are kept here, not compiled: CasADi's code generation of a structure's
+derivatives and gcc -O1 took 0.3-1.3 s per function (bunt first mesh: Hessian 1.25 s,
+constraint Jacobian 1.26 s) against 0.3 s for CasADi to build the bunt's whole NLP, for
+evaluations 1.3-2.5x faster; a fork inherits a built model for nothing.
 """
 
 from __future__ import annotations
