@@ -40,6 +40,7 @@ from .retention import MEMBER_SPEC, RetentionStore
 from .sweeps import SweepStore
 from .tables import documents, events, jobs, log_chunks
 
+log = logging.getLogger("costate.store")
 NLP = "nlp"  # the document kind of a solution's NLP point (its other kinds: 'final', 'live', LISTEN)
 #: the row that says someone follows a job (an open event stream, a read of its live document) until
 #: its ``updated_at``: its worker relays live documents only then (an empty body, never served)
@@ -343,8 +344,8 @@ class Store(SweepStore, RetentionStore):
         try:
             with self.write() as conn:
                 self._put_document(conn, seq, LISTEN, "", time.time() + seconds)
-        except IntegrityError:  # the job is gone
-            pass
+        except Exception:  # the job is gone, or the store takes no writes now: best effort (readers go on)
+            log.debug("could not mark job %s followed", seq, exc_info=True)
 
     def listened(self, seqs: list[int]) -> bool:
         """Whether anyone follows one of these jobs now (:meth:`mark_listener`) - polled by workers."""
