@@ -82,11 +82,27 @@ class Settings(BaseSettings):
     shutdown_grace: float = Field(0.0, ge=0, description="On shutdown, seconds running solves get to finish "
                                                            "before they are ended and re-queued.")
     nlp_events_per_second: float = Field(5.0, gt=0, description="Throttle of NLP-iteration events per job.")
+    live_document_seconds: float = Field(0.25, ge=0, description="While someone follows a job (an event stream, a "
+                                         "read of its live document), its live document (the latest mesh's "
+                                         "solution) is relayed to the store at most this often [s], the latest only.")
+    unfollowed_document_seconds: float = Field(5.0, ge=0, description="The same while nobody follows the job (its "
+                                               "first live document goes at once); NLP events nobody follows are "
+                                               "kept at most once a second.")
+    relay_unlistened: bool = Field(False, description="Relay live documents and every throttled progress event "
+                                                      "even when nobody follows the job (as before issue 20).")
     max_log_bytes: int = Field(5_000_000, ge=1000, description="Solver log kept per job.")
     executor: str = Field("local", description="Where solves run: 'local' (the worker processes above) or "
                                                 "'dask://HOST:PORT' (a Dask distributed scheduler).")
     fork_server: bool = Field(True, description="Fork solve processes from a per-worker process that has the "
                                                 "solver loaded (fast); false: a fresh interpreter per solve.")
+    shared_nlps: bool = Field(True, description="The fork server builds again, after a job, the models and NLPs "
+                                                "the job built, so that later jobs of the same structure and tenant "
+                                                "inherit them built (needs fork_server).")
+    shared_nlp_max: int = Field(8, ge=1, le=256, description="Structures (model and its NLPs) a fork server holds "
+                                                             "built; the least recently learned go first.")
+    shared_nlp_memory_mb: int = Field(1024, ge=64, description="A fork server whose resident memory grows past "
+                                                               "this [MiB] is replaced by a fresh one (its forks "
+                                                               "count its memory in their address-space limit).")
 
     # --- limits of the API
     max_request_bytes: int = Field(4_000_000, ge=1000, description="Largest request body.")

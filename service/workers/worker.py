@@ -12,6 +12,7 @@ and re-queues the job.  One job's run is a :class:`JobRun`.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import os
@@ -54,8 +55,8 @@ class Throttled:
         if document is not None:
             self.document = document
 
-    def due(self, now: float) -> bool:
-        return self.pending is not None and now - self.last >= self.gap
+    def due(self, now: float, gap: float = 0.0) -> bool:
+        return self.pending is not None and now - self.last >= max(self.gap, gap)
 
     def take(self, now: float) -> tuple[dict[str, Any], str | None]:
         assert self.pending is not None
@@ -86,6 +87,12 @@ class WorkerConfig:
     step_events_per_second: float = 4.0
     max_log_bytes: int = 5_000_000
     fork_server: bool = True
+    shared_nlps: bool = True
+    shared_nlp_max: int = 8
+    shared_nlp_memory_mb: int = 1024
+    live_document_seconds: float = 0.25
+    unfollowed_document_seconds: float = 5.0
+    relay_unlistened: bool = False
 
     @classmethod
     def from_settings(cls, s: Any) -> "WorkerConfig":
@@ -94,12 +101,16 @@ class WorkerConfig:
                    job_wall_time=s.job_wall_time, job_memory_mb=s.job_memory_mb,
                    solve_processes=s.solve_process_share(), term_grace=s.term_grace,
                    shutdown_grace=s.shutdown_grace, nlp_events_per_second=s.nlp_events_per_second,
-                   max_log_bytes=s.max_log_bytes, fork_server=s.fork_server)
+                   max_log_bytes=s.max_log_bytes, fork_server=s.fork_server, shared_nlps=s.shared_nlps,
+                   shared_nlp_max=s.shared_nlp_max, shared_nlp_memory_mb=s.shared_nlp_memory_mb,
+                   live_document_seconds=s.live_document_seconds,
+                   unfollowed_document_seconds=s.unfollowed_document_seconds, relay_unlistened=s.relay_unlistened)
 
 
 class Worker:
-    def __init__(self, cfg: WorkerConfig, index: int, wake: Any = None, stop: Any = None):
+    def __init__(self, cfg: WorkerConfig, index: int, wake: Any = None, stop: Any = None, primed: Any = None):
         self.cfg = cfg
+        self.primed = primed
         self.index = index
         self.wake = wake
         self.stop_event = stop
@@ -110,6 +121,9 @@ class Worker:
         self.stopping_since: float | None = None
         self.terminated = False  # SIGTERM to this worker alone
         self.zygote: Zygote | None = None
+        self.recipes_pending: list[dict[str, Any]] = []  # what jobs built, for the fork server once idle
+        self.stale = False  # the idle solve process was forked before the fork server's latest build
+        self.swapping = False  # ... and is being replaced
         self.log_trouble_since: float | None = None  # when solve logs began to fail, if they do
 
     # ----------------------------------------------------------- lifecycle
@@ -126,6 +140,11 @@ class Worker:
         if self.cfg.fork_server:
             if self.zygote is not None and not self.zygote.alive():
                 log.error("the fork server died (%s); starting another", self.zygote.proc.returncode)
+                self.zygote.close()
+                self.zygote = None
+            if self.zygote is not None and self.zygote.rss_mb > self.cfg.shared_nlp_memory_mb:
+                log.info("the fork server holds %.0f MiB (%d structures built); starting a fresh one",
+                         self.zygote.rss_mb, self.zygote.held)
                 self.zygote.close()
                 self.zygote = None
             if self.zygote is None:
@@ -153,10 +172,25 @@ class Worker:
                     try:
                         child = self.new_child()
                         self.log_trouble_since = None
+                        if self.primed is not None:
+                            self.primed[self.index] = 1
+                        if self.swapping:
+                            self.swapping = False
+                            held = (self.zygote.held, self.zygote.rss_mb) if self.zygote is not None else (0, 0.0)
+                            log.info("solve processes now fork with %d structures built (the fork server holds "
+                                     "%.0f MiB)", *held)
                     except LogUnavailable as err:
                         child = None
                         self.log_unavailable(str(err))
                         continue
+                elif self.stale and (self.zygote is None or not self.zygote.alive() or not self.zygote.learning):
+                    # The fork server has built what the last jobs built: the idle solve process, forked
+                    # before that, makes way for one that inherits it (forked above, next time round).
+                    child.close()
+                    child = None
+                    self.stale = False
+                    self.swapping = True
+                    continue
                 try:
                     job = self.store.claim(self.owner, self.cfg.lease_seconds)
                 except Exception:
@@ -164,6 +198,7 @@ class Worker:
                     time.sleep(self.cfg.poll_seconds)
                     continue
                 if job is None:
+                    self.learn()
                     self.idle()
                     continue
                 current, child = child, None
@@ -192,16 +227,41 @@ class Worker:
                 log.exception("claim failed")
         time.sleep(self.cfg.poll_seconds)
 
+    def learn(self) -> None:
+        """With nothing queued: hand the fork server what the last jobs built (it builds it while this
+        worker waits for jobs; one that comes meanwhile runs on the solve process already forked)."""
+        if not self.recipes_pending:
+            return
+        recipes, self.recipes_pending = self.recipes_pending, []
+        if self.zygote is None or not self.zygote.alive():
+            return
+        try:
+            self.zygote.learn(recipes)
+            self.stale = True
+        except OSError:
+            log.exception("could not hand the fork server what the last jobs built")
+
     def idle(self) -> None:
+        # While the fork server builds, look often: the idle solve process is replaced when it is done.
+        wait = min(self.cfg.poll_seconds, 0.05) if self.stale else self.cfg.poll_seconds
         if self.wake is not None:
-            if self.wake.wait(self.cfg.poll_seconds):
+            if self.wake.wait(wait):
                 self.wake.clear()
         else:
-            time.sleep(self.cfg.poll_seconds)
+            time.sleep(wait)
 
     # ------------------------------------------------------------ one job
     def run_job(self, job: dict[str, Any], child: SolveChild) -> None:
-        JobRun(self, job, child).run()
+        run = JobRun(self, job, child)
+        run.run()
+        if run.recipes and self.cfg.shared_nlps and self.zygote is not None:
+            self.recipes_pending = (self.recipes_pending + run.recipes)[-2 * self.cfg.shared_nlp_max:]
+
+
+def scope_of(job: dict[str, Any]) -> str:
+    """The scope of the models a job's solve builds and finds built (:func:`solvers.cache.set_scope`):
+    its tenant's, hashed (a fork server holds several tenants' models; none serves another's)."""
+    return hashlib.sha256(str(job.get("tenant", "")).encode()).hexdigest()[:24]
 
 
 Outcome = tuple[str, "dict[str, Any] | None", "dict[str, Any] | None", "str | None"]
@@ -228,11 +288,20 @@ class JobRun:
         self.progress: dict[str, Any] = {}
         self.throttled = {"nlp": Throttled(self.cfg.nlp_events_per_second),
                           "step": Throttled(self.cfg.step_events_per_second)}
+        # Live documents and every throttled event go to the store only while someone follows the job.
+        self.listened = self.cfg.relay_unlistened
+        self.live_last = -1e9  # when the last live document was relayed
+        self.live_pending: dict[str, Any] | None = None  # a newer one (not yet serialized), held until its turn
+        self.relayed = {"messages": 0, "bytes": 0, "documents": 0, "document_bytes": 0}
         self.outcome: Outcome | None = None
+        self.recipes: list[dict[str, Any]] = []  # what the solve built (for the fork server to keep)
         self.lost = False
         # A sweep's members, solved by this one process: their messages go to the member jobs.
-        self.relay = SweepRelay(self.store, worker.owner, job, self.cfg.nlp_events_per_second, self.progress) \
+        self.relay = SweepRelay(self.store, worker.owner, job, self.cfg.nlp_events_per_second, self.progress,
+                                listened=lambda: self.listened, counts=self.relayed,
+                                live_gaps=(self.cfg.live_document_seconds, self.cfg.unfollowed_document_seconds)) \
             if job.get("source") == "sweep" else None
+        self.followed = [self.seq] + ([m["seq"] for m in self.relay.members] if self.relay is not None else [])
 
     def run(self) -> None:
         job_id = self.job["id"]
@@ -247,14 +316,18 @@ class JobRun:
         except (BrokenPipeError, OSError):
             pass  # the child died before the job: reported below from its exit status
         self.store.heartbeat(self.seq, self.worker.owner, self.cfg.lease_seconds, solve_pid=self.child.pid)
+        self.check_listened()
         reason = self.supervise()
         if reason is not None:
             self.child.terminate()
         else:
             self.child.proc.wait()
         self.flush(time.monotonic())
+        r = self.relayed
+        relayed = (f"costate worker: relayed to the store {r['messages']} progress messages ({r['bytes']} bytes) "
+                   f"and {r['documents']} live documents ({r['document_bytes']} bytes)\n")
         try:
-            self.store.append_log(self.seq, self.attempt, self.child.new_log_text())
+            self.store.append_log(self.seq, self.attempt, self.child.new_log_text() + relayed)
         except Exception:
             log.exception("could not store the log of job %s", job_id)
         self.settle(reason)
@@ -271,7 +344,7 @@ class JobRun:
         members (``"sweep"``) or the solution that warm-starts it (``"warm_start"``)."""
         job = self.job
         payload: dict[str, Any] = {"spec": job["spec"], "parameters": job["parameters"], "options": self.options,
-                                   "closed_loop": job.get("closed_loop")}
+                                   "closed_loop": job.get("closed_loop"), "scope": scope_of(job)}
         if self.relay is not None:
             payload["sweep"] = self.relay.payload()
         if job.get("warm_start"):
@@ -285,8 +358,38 @@ class JobRun:
     # ------------------------------------------------------------ dispatch
     def forward(self, kind: str, event: dict[str, Any], document: str | None = None) -> None:
         self.progress.update({k: event[k] for k in PROGRESS_FIELDS if k in event and event[k] is not None})
+        self.relayed["messages"] += 1
+        self.relayed["bytes"] += len(json.dumps(event, default=str))
+        if document is not None:
+            self.relayed["documents"] += 1
+            self.relayed["document_bytes"] += len(document)
+            if kind == "mesh":
+                self.live_last, self.live_pending = time.monotonic(), None
         if not self.store.record_progress(self.seq, self.worker.owner, kind, event, self.progress, document):
             self.lost = True
+
+    def check_listened(self) -> None:
+        if not self.cfg.relay_unlistened:
+            try:
+                self.listened = self.store.listened(self.followed)
+            except Exception:
+                log.exception("could not read whether job %s is followed", self.job["id"])
+
+    def live_gap(self) -> float:
+        """Seconds between live documents: short while someone follows the job, long otherwise
+        (the first one always goes at once, so that a reader finds one)."""
+        return self.cfg.live_document_seconds if self.listened else self.cfg.unfollowed_document_seconds
+
+    def relay_live(self, now: float) -> None:
+        """The held live document (the latest only), when its turn has come."""
+        if self.live_pending is not None and now - self.live_last >= self.live_gap() and not self.lost:
+            document = json.dumps(self.live_pending, separators=(",", ":"))
+            self.live_pending = None
+            self.relayed["documents"] += 1
+            self.relayed["document_bytes"] += len(document)
+            self.live_last = now
+            if not self.store.put_live(self.seq, self.worker.owner, document):
+                self.lost = True
 
     def flush(self, now: float) -> None:
         """Forward what the throttles hold (before an event that must follow them, and at the end)."""
@@ -310,9 +413,16 @@ class JobRun:
             self.flush(time.monotonic())
             doc = None
             if kind == "mesh" and isinstance(msg.get("solution"), dict):
-                doc = json.dumps(msg.pop("solution"), separators=(",", ":"))
-                msg["live_solution"] = True
+                solution = msg.pop("solution")
+                if time.monotonic() - self.live_last >= self.live_gap():
+                    doc = json.dumps(solution, separators=(",", ":"))
+                    msg["live_solution"] = True
+                else:  # its turn comes later, unless a newer one replaces it first
+                    self.live_pending = solution
             self.forward(kind, msg, doc)
+        elif kind == "built":
+            if isinstance(msg.get("recipes"), list):
+                self.recipes = msg["recipes"]
         elif kind == "result":
             self.outcome = self._result(msg.get("solution") or {})
         elif kind == "error":
@@ -342,9 +452,11 @@ class JobRun:
             for msg in child.messages(0.1):
                 self.dispatch(msg)
             now = time.monotonic()
+            slow = 0.0 if self.listened else 1.0  # events nobody follows: at most one a second
             for kind, t in self.throttled.items():
-                if t.due(now) and not self.lost:
+                if t.due(now, slow) and not self.lost:
                     self.forward(kind, *t.take(now))
+            self.relay_live(now)
             if self.lost:
                 return "lost"
             if child.eof and child.proc.poll() is not None:
@@ -357,6 +469,7 @@ class JobRun:
                 return None
             if now - last_control >= cfg.control_seconds:
                 last_control = now
+                self.check_listened()
                 owned, cancel = self.store.control(self.seq, owner)
                 if not owned:
                     return "lost"
@@ -418,11 +531,13 @@ class JobRun:
         return err
 
 
-def worker_main(cfg: WorkerConfig, index: int, wake: Any = None, stop: Any = None, log_level: str = "info") -> None:
-    """Entry point of a worker process (multiprocessing, spawn start method)."""
+def worker_main(cfg: WorkerConfig, index: int, wake: Any = None, stop: Any = None, log_level: str = "info",
+                primed: Any = None) -> None:
+    """Entry point of a worker process (multiprocessing, spawn start method); ``primed[index]`` is set
+    once its first solve process waits for a job (the pool's readiness)."""
     logging.basicConfig(level=log_level.upper(), format=f"%(asctime)s worker-{index} %(levelname)s %(message)s")
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the service stops us
-    worker = Worker(cfg, index, wake, stop)
+    worker = Worker(cfg, index, wake, stop, primed)
 
     def _term(_sig, _frame):
         worker.terminated = True
