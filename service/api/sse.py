@@ -4,9 +4,11 @@ While a job has an open stream its poller marks it followed (:meth:`Store.mark_l
 only then does its worker relay live documents and every throttled progress event; a job nobody
 follows costs its worker and the store next to nothing.
 
-One stream for every events endpoint: the stored, increasing event ids are the SSE ids (so
-``Last-Event-ID`` resumes), a keep-alive comment while nothing happens, and the stream ends after the
-final state or when the job is no longer visible to the caller.
+One stream for every events endpoint, sse-starlette's (it ends the stream when the client goes or
+the server stops, and sends a keep-alive comment every ``sse_keepalive_seconds``): the stored,
+increasing event ids are the SSE ids (so ``Last-Event-ID`` resumes), and the stream ends after the
+final state or when the job is no longer visible to the caller.  Reading the store, one poller per
+job however many streams follow it, is this module's own: sse-starlette only writes the stream.
 """
 
 from __future__ import annotations
