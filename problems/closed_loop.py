@@ -30,6 +30,15 @@ from .spec import Spec
 ROOT = "closed_loop"
 MAX_STEPS = 5000
 
+#: Controller kinds of the STACV hierarchy: driven by ``driver``, no open-loop plan.
+STACV_KINDS = ("hierarchy", "pid", "optimal-power")
+#: What those controllers read from the spec's single phase: states, controls (slips and chamber
+#: pressures, the paper's u_c of eq. 43, in this order) and phase expressions.
+STACV_STATES = ("X", "Y", "psi", "u", "v", "r", "phi", "p", "theta", "q", "zb", "w")
+STACV_CONTROLS = ("sL", "sR", "P1", "P2", "P3", "P4")
+STACV_EXPRESSIONS = ("Fx", "Fy", "Mz", "Mxc", "Myc", "Fcz", "Fz1", "Fz2", "Fz3", "Ft2", "Ft3", "Nc", "Nq",
+                     "fan", "load_ratio", "soft", "z1", "z2", "z3", "Q1", "Q2", "Q3", "Q4")
+
 NonNegative = Annotated[float, Field(ge=0)]
 Positive = Annotated[float, Field(gt=0)]
 
@@ -97,10 +106,75 @@ class LinearMPC(_Strict):
     solver: Literal["qpoases", "osqp"] = "qpoases"
 
 
+class OutputWeights(_Strict):
+    """Eq. 36's weights on the output errors (squared in the cost) against eq. 35's reference."""
+
+    u: NonNegative = Field(1e5, description="Longitudinal speed error [per (m/s)^2].")
+    v: NonNegative = Field(300.0, description="Lateral speed [per (m/s)^2].")
+    phi: NonNegative = Field(3e4, description="Roll [per rad^2].")
+    theta: NonNegative = Field(3e4, description="Pitch [per rad^2].")
+    r: NonNegative = Field(300.0, description="Yaw-rate error [per (rad/s)^2].")
+
+
+class Forces(_Strict):
+    """A value per generalized-force correction u^FB = [Fx, Mz, Mx,c, My,c] (eq. 32, F_y,FB = F_z,FB,c = 0)."""
+
+    Fx: NonNegative
+    Mz: NonNegative
+    Mxc: NonNegative
+    Myc: NonNegative
+
+
+class Hierarchy(_Strict):
+    """The paper's feedback module: a condensed QP (qpOASES) over ``steps`` periods, made offset-free
+    by a constant state disturbance estimated from the one-step prediction error."""
+
+    steps: int = Field(15, ge=1, le=100, description="Prediction steps N.")
+    outputs: OutputWeights = OutputWeights()
+    increments: Forces = Field(Forces(Fx=1e-5, Mz=1e-3, Mxc=1e-3, Myc=1e-4),
+                               description="Weights on the increments of u^FB.")
+    controls: Forces = Field(Forces(Fx=1e-6, Mz=1e-4, Mxc=1e-4, Myc=1e-5), description="Weights on u^FB.")
+    estimator_gain: Annotated[float, Field(gt=0, le=1)] = Field(
+        0.5, description="Share of the one-step prediction error added to the disturbance estimate.")
+
+
+class Gains(_Strict):
+    kp: float = 0.0
+    ki: float = 0.0
+    kd: float = Field(0.0, description="On the measured rate (roll and pitch rates; none for u and r).")
+
+
+class PID(_Strict):
+    """PIDs in place of the MPC: error -> generalized-force correction.  The defaults are the ones
+    documented with the STACV cases (``problems/library/closed_loop/stacv-*-pid.yaml``)."""
+
+    u: Gains = Field(Gains(kp=2400.0, ki=1200.0), description="Speed error [m/s] -> Fx [N].")
+    r: Gains = Field(Gains(kp=1300.0), description="Yaw-rate error [rad/s] -> Mz [N m].")
+    phi: Gains = Field(Gains(kp=12000.0, ki=2000.0, kd=3000.0), description="Roll error [rad] -> Mx,c [N m].")
+    theta: Gains = Field(Gains(kp=40000.0, ki=8000.0, kd=12000.0),
+                         description="Pitch error [rad] -> My,c [N m].")
+
+
+class Driver(_Strict):
+    """The driver's command the STACV controllers track (eq. 35: u_0 + a_x,d t, then held), with
+    zero lateral speed, yaw rate, roll and pitch."""
+
+    initial_speed: NonNegative = Field(0.0, description="Speed at t = 0 [m/s]; the vehicle starts in "
+                                                        "equilibrium at it.")
+    speed: NonNegative = Field(description="Speed after the ramp [m/s].")
+    ramp: NonNegative = Field(0.0, description="Duration of the linear ramp from initial_speed to speed [s] "
+                                               "(0: speed from the start).")
+
+
 class Controller(_Strict):
-    kind: Literal["ocp", "linear-mpc"] = "ocp"
+    kind: Literal["ocp", "linear-mpc", "hierarchy", "pid", "optimal-power"] = "ocp"
     horizon: Horizon = Horizon()
     linear_mpc: LinearMPC | None = None
+    hierarchy: Hierarchy | None = Field(None, description="kind 'hierarchy': the MPC's weights (defaults "
+                                                          "when omitted).")
+    pid: PID | None = Field(None, description="kind 'pid': the gains (defaults when omitted).")
+    force_bounds: Forces = Field(Forces(Fx=4000.0, Mz=2000.0, Mxc=4000.0, Myc=8000.0),
+                                 description="hierarchy and pid: bounds |u^FB| <= these [N, N m].")
     options: dict[str, Any] = Field(
         {}, description="Solver options of the re-solves, dotted keys as elsewhere (mesh.max_iterations=2).")
 
@@ -113,6 +187,7 @@ class ClosedLoop(_Strict):
     plant: Plant = Plant()
     controller: Controller = Controller()
     max_steps: int = Field(1000, ge=1, le=MAX_STEPS, description="Hard cap on the number of periods.")
+    driver: Driver | None = Field(None, description="The speed command of the STACV controller kinds.")
 
 
 def validate_closed_loop(data: Mapping[str, Any], spec: Spec) -> ClosedLoop:
@@ -173,6 +248,10 @@ class _Checker:
                 for i, ph in enumerate(self.spec.phases):
                     if name in ph.states:
                         self.expression(path, text, i)
+        if loop.controller.kind in STACV_KINDS:
+            self.stacv(loop)
+        elif loop.driver is not None:
+            self.add("driver", f"only used by the controller kinds {', '.join(STACV_KINDS)}")
         if loop.duration is not None and math.ceil(loop.duration / loop.period - 1e-9) > loop.max_steps:
             self.add("duration", f"{loop.duration:g} s at a period of {loop.period:g} s takes more than "
                                  f"max_steps = {loop.max_steps} periods")
@@ -207,11 +286,46 @@ class _Checker:
             for issue in err.issues:
                 self.add(f"plant.{issue.path}", issue.message)
 
+    def stacv(self, loop: ClosedLoop) -> None:
+        """The STACV kinds: the spec has the vehicle's names, the loop a driver and a duration, the
+        plant differs by parameters only."""
+        kind = loop.controller.kind
+        if loop.driver is None:
+            self.add("driver", f"required when controller.kind is '{kind}'")
+        if loop.duration is None:
+            self.add("duration", f"required when controller.kind is '{kind}' (there is no plan to end with)")
+        if loop.start is not None:
+            self.add("start", f"not used by controller.kind '{kind}': there is no open-loop plan")
+        plant = loop.plant
+        for name in ("disturbance", "perturbation"):
+            if getattr(plant, name):
+                self.add(f"plant.{name}", f"not supported by controller.kind '{kind}' (plant.parameters is)")
+        if plant.noise.std:
+            self.add("plant.noise", f"not supported by controller.kind '{kind}'")
+        c = loop.controller
+        for name, owner in (("linear_mpc", "linear-mpc"), ("hierarchy", "hierarchy"), ("pid", "pid")):
+            if getattr(c, name) is not None and kind != owner:
+                self.add(f"controller.{name}", f"only used when controller.kind is '{owner}'")
+        if len(self.spec.phases) != 1:
+            self.add("controller.kind", f"'{kind}' needs a single-phase spec (this one has "
+                                        f"{len(self.spec.phases)} phases)")
+            return
+        ph = self.spec.phases[0]
+        missing = [f"state {n}" for n in STACV_STATES if n not in ph.states]
+        if tuple(ph.controls) != STACV_CONTROLS:
+            missing.append(f"the controls {', '.join(STACV_CONTROLS)} in this order")
+        missing += [f"phase expression {n}" for n in STACV_EXPRESSIONS if n not in ph.expressions]
+        if missing:
+            self.add("controller.kind", f"'{kind}' flies the semi-track air-cushion vehicle (library 'stacv'); "
+                                        f"this spec lacks {', '.join(missing)}")
+
     def controller(self, c: Controller) -> None:
         if self.spec.discrete_controls:
             self.add("controller", "closed loops need continuous controls: this spec has discrete ones "
                                    f"({', '.join(f'{p}.{c}' for p, c in self.spec.discrete_controls)})")
-        if c.kind == "ocp":
+        if c.kind in STACV_KINDS:
+            pass  # checked by stacv()
+        elif c.kind == "ocp":
             if c.horizon.kind == "receding" and c.horizon.length is None:
                 self.add("controller.horizon.length", "a receding horizon needs its length in seconds")
             if c.horizon.kind == "receding" and len(self.spec.phases) > 1:
@@ -219,12 +333,19 @@ class _Checker:
                                                     f"(this one has {len(self.spec.phases)} phases): use shrinking")
             if c.linear_mpc is not None:
                 self.add("controller.linear_mpc", "only used when controller.kind is 'linear-mpc'")
+            self.no_stacv_sections(c)
         else:
+            self.no_stacv_sections(c)
             if c.linear_mpc is None:
                 self.add("controller.linear_mpc", "required when controller.kind is 'linear-mpc'")
             else:
                 self.linear_mpc(c.linear_mpc)
         self.options(c.options)
+
+    def no_stacv_sections(self, c: Controller) -> None:
+        for name in ("hierarchy", "pid"):
+            if getattr(c, name) is not None:
+                self.add(f"controller.{name}", f"only used when controller.kind is '{name}'")
 
     def linear_mpc(self, m: LinearMPC) -> None:
         if len(self.spec.phases) != 1:

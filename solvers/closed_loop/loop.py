@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from problems import radau
-from problems.closed_loop import ClosedLoop
+from problems.closed_loop import STACV_KINDS, ClosedLoop
 from problems.options import Options
 from problems.solution import PhaseSolution, ProblemInfo, Solution, SolutionMesh, sample_phase
 from problems.spec import Spec
@@ -61,7 +61,13 @@ class Flown:
 def run_closed_loop(spec: Spec, loop: ClosedLoop, parameters: Mapping[str, float] | None = None,
                     options: Options | Mapping[str, Any] | None = None,
                     progress: Progress | None = None) -> Solution:
-    """Fly ``loop`` on ``spec``; never raises for numerical trouble (see :func:`solvers.solve`)."""
+    """Fly ``loop`` on ``spec``; never raises for numerical trouble (see :func:`solvers.solve`).
+    The STACV controller kinds, which track a driver's command and make no plan, fly in
+    :mod:`.stacv_flight`."""
+    if loop.controller.kind in STACV_KINDS:
+        from .stacv_flight import fly
+
+        return fly(spec, loop, parameters, progress)
     started = time.perf_counter()
     report = progress or (lambda e: None)
     params = dict(parameters or {})

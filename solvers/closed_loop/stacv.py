@@ -22,7 +22,12 @@ the terrain switching with the vehicle's position where the experiment says (``x
   then the generalized-force distribution (eqs. 39-52) maps u* = u^FF + u^FB to slips and
   pressures with the Jacobian J_cob = d u / d u_c of the spec's own force expressions.
 - **PID**: the feedback module replaced by PIDs (speed -> Fx, yaw rate -> Mz, roll -> Mx,c,
-  pitch -> My,c; gains in :data:`PID_GAINS`), the same feedforward and distribution.
+  pitch -> My,c; gains in the case, ``closed_loop.controller.pid``), the same feedforward and
+  distribution.
+
+The experiments are library cases (``problems/library/closed_loop/stacv-*.yaml``, validated by
+:func:`problems.closed_loop.validate_closed_loop`); :func:`run` flies one, :mod:`.stacv_flight`
+writes its closed-loop document.
 
 The paper's lowest layer (the inverse air-cushion NN model to fan speed and valve diameters;
 the slip PID of eq. 54 to motor torques) is taken as ideal: pressures and slips reach the plant
@@ -39,6 +44,7 @@ from typing import Any, Callable, Literal, Mapping
 import casadi as ca
 import numpy as np
 
+from problems.closed_loop import PID, ClosedLoop, Controller, Hierarchy
 from problems.spec import Spec
 
 from ..stdio import stdout_to_stderr
@@ -46,7 +52,7 @@ from .linear_mpc import discretise
 from .stacv_model import StacvModel, build
 from .stacv_power import OptimalPower, WorkingPoint
 
-Kind = Literal["mpc", "pid", "opt"]
+Kind = Literal["hierarchy", "pid", "optimal-power"]
 FORCES = ("Fx", "Fy", "Mz", "Mxc", "Myc", "Fcz")
 #: The MPC's inputs: generalized-force corrections (F_y,FB and F_z,FB,c are zero).
 FB = ("Fx", "Mz", "Mxc", "Myc")
@@ -57,51 +63,40 @@ PASSES = 3
 #: The prediction model's states (eq. 31 without the dropped unsprung masses).
 MPC_STATES = ("u", "v", "r", "phi", "p", "theta", "q", "zb", "w")
 
-#: PID gains (kp, ki, kd) per loop, error -> generalized force: speed [N per m/s], yaw rate [N m per
-#: rad/s], roll and pitch [N m per rad].  Speed: kp = m / 0.5 s (a closed-loop time constant of about
-#: 0.5 s for the 1200 kg vehicle), ki = kp / 2 s.  Yaw rate: kp = Izz / 1 s.  Roll and pitch: kp = I w^2
-#: and kd = 2 zeta I w at w = 6 rad/s (zeta 0.7 in roll, 0.9 in pitch), ki = kp / 6 s and kp / 5 s.
-#: Hand-chosen once from those rules, not tuned against the MPC.
-PID_GAINS = {"u": (2400.0, 1200.0, 0.0), "r": (1300.0, 0.0, 0.0),
-             "phi": (12000.0, 2000.0, 3000.0), "theta": (40000.0, 8000.0, 12000.0)}
+#: The PID loops: error -> the generalized-force correction it drives (the order of :data:`FB`).
+PID_LOOPS = ("u", "r", "phi", "theta")
 
 
 @dataclass
 class Experiment:
-    """A driver command, a terrain layout and a run."""
+    """The driver's command and the run of a STACV closed loop (``closed_loop.driver``, ``period``,
+    ``duration``; the terrain layout is the spec's parameter ``x_soft``)."""
 
-    name: str
     duration: float
-    period: float = 0.05
-    u0: float = 0.0                # initial speed [m/s]
-    u_target: float = 2.5          # speed after the ramp
-    ramp: float = 5.0              # ramp duration [s] (0: a constant speed u0)
-    x_soft: float = -100.0         # the terrain is soft beyond this position [m]
-    start_soft: bool = True        # the initial state: at rest/equilibrium on the soft terrain (else hard)
+    period: float
+    u0: float                      # initial speed [m/s]
+    u_target: float                # speed after the ramp
+    ramp: float                    # ramp duration [s] (0: u_target from the start)
+
+    @classmethod
+    def of(cls, loop: ClosedLoop) -> "Experiment":
+        d = loop.driver
+        assert d is not None and loop.duration is not None, "validate_closed_loop requires both"
+        return cls(loop.duration, loop.period, d.initial_speed, d.speed, d.ramp)
 
     def reference(self, t: float) -> tuple[float, float, float]:
         """Reference speed, acceleration and position at ``t`` (eq. 35's u_0 + a_x,d t, held)."""
         if self.ramp > 0 and t < self.ramp:
             a = (self.u_target - self.u0) / self.ramp
             return self.u0 + a * t, a, self.u0 * t + 0.5 * a * t * t
-        u = self.u_target if self.ramp > 0 else self.u0
-        x_ramp = (self.u0 + self.u_target) / 2 * self.ramp if self.ramp > 0 else 0.0
-        return u, 0.0, x_ramp + u * (t - (self.ramp if self.ramp > 0 else 0.0))
-
-
-#: The paper's two experiments (section 4).
-EXPERIMENTS = {
-    "acceleration": Experiment("acceleration", duration=10.0, u0=0.0, u_target=2.5, ramp=5.0),
-    "joint-road": Experiment("joint-road", duration=8.0, u0=1.0, u_target=1.0, ramp=0.0, x_soft=3.0,
-                             start_soft=False),
-}
+        x_ramp = (self.u0 + self.u_target) / 2 * self.ramp
+        return self.u_target, 0.0, x_ramp + self.u_target * (t - self.ramp)
 
 
 @dataclass
 class Run:
     """One flight: samples at the period boundaries and the figures of merit."""
 
-    experiment: str
     controller: str
     spec: Spec
     time: np.ndarray
@@ -112,6 +107,8 @@ class Run:
     energy: float
     metrics: dict[str, float] = field(default_factory=dict)
     step_seconds: list[float] = field(default_factory=list)
+    statuses: list[str] = field(default_factory=list)
+    period: float = 0.05
 
 
 class Plant:
@@ -167,21 +164,22 @@ class _Feedforward:
 class HierarchyController:
     """MPC or PID feedback over the optimal-power feedforward, with the force distribution."""
 
-    def __init__(self, kind: Kind, model: StacvModel, P: np.ndarray, exp: Experiment,
-                 steps: int = 15, weights: Mapping[str, Any] | None = None):
+    def __init__(self, kind: Kind, model: StacvModel, P: np.ndarray, exp: Experiment, c: Controller):
         self.kind, self.M, self.P, self.exp = kind, model, P, exp
         self.ff = _Feedforward(model, P)
         M = model
-        w = dict(weights or {})
-        # Eq. 36's weights (squared in the cost), by hand: outputs [u, v, roll, pitch, yaw rate],
-        # increments and controls [Fx, Mz, Mx,c, My,c].  The speed weight was raised (from 3e3) and the
-        # Fx increment and control weights lowered after a first Case 2 run lost to the PID on the
-        # speed dip; the change that decided it was the linearisation at the measured state.
-        self.Wy = np.diag(w.get("outputs", [1e5, 300.0, 3e4, 3e4, 300.0]))
-        self.Wdu = np.diag(w.get("increments", [1e-5, 1e-3, 1e-3, 1e-4]))
-        self.Wu = np.diag(w.get("controls", [1e-6, 1e-4, 1e-4, 1e-5]))
-        self.ub = np.array(w.get("bounds", [4000.0, 2000.0, 4000.0, 8000.0]))
-        self.N = steps
+        # Eq. 36's weights (squared in the cost), from the case (defaults in problems.closed_loop):
+        # outputs [u, v, roll, pitch, yaw rate], increments and controls [Fx, Mz, Mx,c, My,c].  The
+        # speed weight was raised (from 3e3) and the Fx increment and control weights lowered after a
+        # first Case 2 run lost to the PID on the speed dip; the change that decided it was the
+        # linearisation at the measured state.
+        w = c.hierarchy or Hierarchy()
+        self.Wy = np.diag([getattr(w.outputs, k) for k in OUTPUTS])
+        self.Wdu = np.diag([getattr(w.increments, k) for k in FB])
+        self.Wu = np.diag([getattr(w.controls, k) for k in FB])
+        self.ub = np.array([getattr(c.force_bounds, k) for k in FB])
+        self.gains = {k: getattr(c.pid or PID(), k) for k in PID_LOOPS}
+        self.N = w.steps
         self.iy = [M.index(s) for s in OUTPUTS]
         self.ix = [M.index(s) for s in MPC_STATES]
         x, u = M.x, M.u
@@ -195,13 +193,14 @@ class HierarchyController:
         self.uc_hi = np.array([float(M.spec.resolved_phase(0).controls[c].upper) for c in M.controls])
         self.uc: np.ndarray | None = None
         self.ufb = np.zeros(len(FB))
-        self.integral = {k: 0.0 for k in PID_GAINS}
+        self.integral = {k: 0.0 for k in PID_LOOPS}
+        self.status = "optimal"
         self.qp = None
         # Offset-free MPC: a constant disturbance on the predicted states, estimated from the
         # one-step prediction error (the paper's MPC follows Lee & Ricker's EKF-based MPC).
         self.d = np.zeros(len(MPC_STATES))
         self.predicted: np.ndarray | None = None
-        self.gain = float(w.get("estimator_gain", 0.5))
+        self.gain = w.estimator_gain
 
     # --------------------------------------------------------------- the MPC
     def _mpc(self, x: np.ndarray, G_ff: np.ndarray, t: float, h: float) -> np.ndarray:
@@ -269,6 +268,8 @@ class HierarchyController:
         lbx = np.tile(-self.ub, N)
         res = self.qp(h=H, g=g, lbx=lbx, ubx=-lbx)
         U = np.asarray(res["x"], float).ravel()
+        if not self.qp.stats().get("success", False):
+            self.status = f"qp: {self.qp.stats().get('return_status', 'failed')}"
         self.predicted = base[ix] + Ad @ dx0 + Bd @ U[:nfb] + cd
         return U[:nfb]
 
@@ -280,10 +281,10 @@ class HierarchyController:
                "theta": -x[M.index("theta")]}
         rate = {"u": 0.0, "r": 0.0, "phi": -x[M.index("p")], "theta": -x[M.index("q")]}
         out = []
-        for k in ("u", "r", "phi", "theta"):
-            kp, ki, kd = PID_GAINS[k]
+        for k in PID_LOOPS:
+            g = self.gains[k]
             self.integral[k] += err[k] * h
-            out.append(kp * err[k] + ki * self.integral[k] + kd * rate[k])
+            out.append(g.kp * err[k] + g.ki * self.integral[k] + g.kd * rate[k])
         # Roll and pitch: a positive angle needs a negative moment (positive M_x, M_y raise phi, theta).
         Fx, Mz, Mx, My = out
         return np.clip(np.array([Fx, Mz, Mx, My]), -self.ub, self.ub)
@@ -311,10 +312,11 @@ class HierarchyController:
         ur, ax, xr = self.exp.reference(t)
         # The feedforward at the reference speed and acceleration, on the terrain under the vehicle.
         wp = self.ff.at(ur, ax, x[M.index("X")])
+        self.status = wp.status
         if self.uc is None:
             self.uc = wp.u.copy()
         G_ff = np.array([wp.outputs[k] for k in FORCES])
-        ufb = self._mpc(x, G_ff, t, h) if self.kind == "mpc" else self._pid(x, t, h)
+        ufb = self._mpc(x, G_ff, t, h) if self.kind == "hierarchy" else self._pid(x, t, h)
         self.ufb = ufb
         target = G_ff.copy()
         for k, name in enumerate(FB):
@@ -329,31 +331,41 @@ class OptController:
     def __init__(self, model: StacvModel, P: np.ndarray, exp: Experiment):
         self.M, self.exp = model, exp
         self.ff = _Feedforward(model, P)
+        self.status = "optimal"
 
     def step(self, t: float, x: np.ndarray, h: float) -> np.ndarray:
         ur, ax, xr = self.exp.reference(t)
-        return self.ff.at(ur, ax, xr).u
+        wp = self.ff.at(ur, ax, xr)
+        self.status = wp.status
+        return wp.u
 
 
-def run(spec: Spec, experiment: str | Experiment, controller: Kind,
-        progress: Callable[[dict[str, Any]], None] | None = None) -> Run:
-    """Fly one experiment under one controller on the full nonlinear plant."""
-    exp = EXPERIMENTS[experiment] if isinstance(experiment, str) else experiment
+def run(spec: Spec, loop: ClosedLoop, parameters: Mapping[str, float] | None = None,
+        progress: Callable[[int, int, Callable[[], "Run"]], None] | None = None) -> Run:
+    """Fly a validated STACV closed loop (``loop.controller.kind`` one of
+    :data:`problems.closed_loop.STACV_KINDS`) on the full nonlinear plant.  ``progress(k, n, so_far)``
+    after each period; ``so_far()`` assembles the flight so far (only when a listener wants it)."""
+    exp = Experiment.of(loop)
+    controller: Kind = loop.controller.kind  # type: ignore[assignment]
     M = build(spec)
-    P = M.p({"x_soft": exp.x_soft})
-    # The initial state: at rest on the soft terrain, or rolling on the hard road at u0.
-    P0 = M.p({"x_soft": -100.0 if exp.start_soft else 100.0})
-    x = equilibrium(M, P0, exp.u0)
-    plant = Plant(M, P, exp.period)
-    ctl: Any = OptController(M, P, exp) if controller == "opt" else HierarchyController(controller, M, P, exp)
-    n = int(round(exp.duration / exp.period))
-    T, X, U, Y, R, seconds = [0.0], [x], [], [], [], []
+    params = dict(parameters or {})
+    P = M.p(params)
+    # The plant: the same model with the plant's parameter values (mismatch when they differ).
+    Pp = M.p({**params, **loop.plant.parameters})
+    # The initial state: the equilibrium at the initial speed on the terrain under the vehicle (X = 0).
+    x = equilibrium(M, Pp, exp.u0)
+    plant = Plant(M, Pp, exp.period)
+    ctl: Any = OptController(M, P, exp) if controller == "optimal-power" else \
+        HierarchyController(controller, M, P, exp, loop.controller)
+    n = min(int(round(exp.duration / exp.period)), loop.max_steps)
+    T, X, U, Y, R, seconds, statuses = [0.0], [x], [], [], [], [], []
     energy = 0.0
     for k in range(n):
         t = k * exp.period
         started = time.perf_counter()
         u = ctl.step(t, x, exp.period)
         seconds.append(time.perf_counter() - started)
+        statuses.append(ctl.status)
         Y.append(M.output(x, u, P))
         R.append(exp.reference(t)[0])
         x, e = plant.fly(x, u)
@@ -362,20 +374,24 @@ def run(spec: Spec, experiment: str | Experiment, controller: Kind,
         X.append(x)
         U.append(u)
         if progress:
-            progress({"kind": "step", "step": k, "steps": n, "t": t})
-    U.append(U[-1])
-    Y.append(M.output(x, U[-1], P))
-    R.append(exp.reference(T[-1])[0])
+            progress(k, n, lambda: _assemble(controller, spec, M, P, exp, T, X, U, Y, R, energy, seconds, statuses))
+    return _assemble(controller, spec, M, P, exp, T, X, U, Y, R, energy, seconds, statuses)
+
+
+def _assemble(controller: str, spec: Spec, M: StacvModel, P: np.ndarray, exp: Experiment, T: list, X: list,
+              U: list, Y: list, R: list, energy: float, seconds: list, statuses: list) -> Run:
+    """The flight so far as a :class:`Run`: the last control held to the last sample."""
+    U, Y, R = U + [U[-1]], Y + [M.output(X[-1], U[-1], P)], R + [exp.reference(T[-1])[0]]
     Xa, Ua = np.array(X).T, np.array(U).T
     outputs = {k: np.array([y[k] for y in Y]) for k in Y[0]}
-    out = Run(exp.name, controller, spec, np.array(T), {s: Xa[j] for j, s in enumerate(M.states)},
+    out = Run(controller, spec, np.array(T), {s: Xa[j] for j, s in enumerate(M.states)},
               {c: Ua[j] for j, c in enumerate(M.controls)}, outputs, np.array(R), energy,
-              step_seconds=seconds)
-    out.metrics = metrics(out, exp)
+              step_seconds=list(seconds), statuses=list(statuses), period=exp.period)
+    out.metrics = metrics(out)
     return out
 
 
-def metrics(r: Run, exp: Experiment) -> dict[str, Any]:
+def metrics(r: Run) -> dict[str, Any]:
     """RMS speed error, energy, attitude, load ratio and speed dip: the paper's findings' measures."""
     du = r.states["u"] - r.reference
     settled = r.time >= 2.0
@@ -384,9 +400,9 @@ def metrics(r: Run, exp: Experiment) -> dict[str, Any]:
         "max_abs_roll": float(np.max(np.abs(r.states["phi"]))),
         "max_abs_pitch": float(np.max(np.abs(r.states["theta"]))),
         # After the first 2 s (Case 1 starts nose-down in the snow at rest).
-        "max_abs_roll_after_2s": float(np.max(np.abs(r.states["phi"][settled]))),
-        "max_abs_pitch_after_2s": float(np.max(np.abs(r.states["theta"][settled]))),
-        "real_time_factor": exp.period / float(np.median(r.step_seconds)),
+        "max_abs_roll_after_2s": float(np.max(np.abs(r.states["phi"][settled]), initial=0.0)),
+        "max_abs_pitch_after_2s": float(np.max(np.abs(r.states["theta"][settled]), initial=0.0)),
+        "real_time_factor": r.period / float(np.median(r.step_seconds)),
         "final_speed": float(r.states["u"][-1]),
         "bounds_violated": bounds_violated(r),
     }
@@ -394,6 +410,7 @@ def metrics(r: Run, exp: Experiment) -> dict[str, Any]:
     if soft.any() and (~soft).any():
         m["load_ratio_hard"] = float(np.max(np.abs(r.outputs["load_ratio"][~soft])))
         late = soft & (r.time > r.time[np.argmax(soft)] + 1.0)
+        late = late if late.any() else soft
         m["load_ratio_soft"] = float(np.mean(r.outputs["load_ratio"][late]))
         m["fan_hard"] = float(np.mean(r.outputs["fan"][~soft]))
         m["fan_soft"] = float(np.mean(r.outputs["fan"][late]))

@@ -17,14 +17,15 @@ import numpy as np
 
 from problems import expressions as ex
 from problems import tables as tb
+from problems.closed_loop import STACV_EXPRESSIONS
 from problems.spec import Spec
 
 from ..model import parameter_vector
 from ..symbolic import lower_names
 
-#: Phase expressions the controllers and the document read.
-OUTPUTS = ("Fx", "Fy", "Mz", "Mxc", "Myc", "Fcz", "Fz1", "Fz2", "Fz3", "Ft2", "Ft3", "Nc", "Nq", "fan",
-           "load_ratio", "soft", "z1", "z2", "z3", "Q1", "Q2", "Q3", "Q4")
+#: Phase expressions the controllers and the document read (the list the closed-loop validation
+#: checks a spec for).
+OUTPUTS = STACV_EXPRESSIONS
 
 
 @dataclass
