@@ -4,8 +4,10 @@ merit and each run's real-time factor, in one command.
     python bench/stacv.py                          # prints the table
     python bench/stacv.py --update BENCHMARKS.md   # also rewrites its '## Closed loop: STACV' section
 
-Each of the six runs is one call of ``solvers.closed_loop.stacv.run`` on the full nonlinear plant
-(``problems/library/stacv.yaml``, CVODES over each 0.05 s period).  The real-time factor is the
+Each of the six runs is a library closed-loop case (``problems/library/closed_loop/stacv-*.yaml``, the
+one source of the experiments) flown by ``solvers.run_closed_loop`` as ``costate closed-loop`` and a
+job would, on the full nonlinear plant (``problems/library/stacv.yaml``, CVODES over each 0.05 s
+period).  The real-time factor is the
 period over the median time the controller took for one step (the plant's integration left out:
 it stands for the real vehicle); > 1 is faster than real time.  The findings' figures are the same
 the tests assert (tests/solvers/test_stacv.py); the times depend on the machine and its load.
@@ -29,7 +31,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from problems import library  # noqa: E402
-from solvers.closed_loop import stacv  # noqa: E402
+from problems.closed_loop import validate_case  # noqa: E402
+from solvers import run_closed_loop  # noqa: E402
 
 from sections import write_section  # noqa: E402
 
@@ -55,14 +58,14 @@ def main() -> None:
     ap.add_argument("--update", type=Path, help="rewrite this file's '## Closed loop: STACV' section")
     args = ap.parse_args()
     header = machine()
-    spec = library.get("stacv")
     rows = []
     for exp in ("acceleration", "joint-road"):
-        for c in ("mpc", "pid", "opt"):
+        for c, suffix in (("mpc", ""), ("pid", "-pid"), ("opt", "-opt")):
+            case, spec, loop = validate_case(library.closed_loop_case(f"stacv-{exp}{suffix}"))
             started = time.perf_counter()
-            r = stacv.run(spec, exp, c)
+            r = run_closed_loop(spec, loop, case.parameters, case.options)
             wall = time.perf_counter() - started
-            m = r.metrics
+            m = r.closed_loop["metrics"]
             rows.append((exp, c, r, m, wall))
             print(exp, c, f"{wall:.1f} s", {k: v for k, v in m.items()}, flush=True)
     lines = [
@@ -72,7 +75,8 @@ def main() -> None:
         "The paper's two experiments (Ma, He, Xie, Yu & Luo, section 4) on the reduced STACV model "
         "(`problems/library/stacv.yaml`, assumed prototype parameters, Wong's snow as the soft terrain) "
         "under the hierarchy (MPC), PID feedback on the same feedforward and distribution, and the "
-        "optimal-power module alone (OPT); `solvers/closed_loop/stacv.py`.  Case 1 *acceleration*: soft "
+        "optimal-power module alone (OPT); `solvers/closed_loop/stacv.py`, the cases "
+        "`problems/library/closed_loop/stacv-{acceleration,joint-road}[-pid,-opt].yaml`.  Case 1 *acceleration*: soft "
         "terrain, 0 to 2.5 m/s in 5 s, held to 10 s.  Case 2 *joint road*: 1 m/s, hard road until "
         "x = 3 m (t = 3 s), then soft, to 8 s.  Period 0.05 s.  *dip*: largest speed shortfall on the soft "
         "part; *load hard/soft*: cushion share of the weight on the hard road (max) and from 1 s after "

@@ -184,8 +184,9 @@ def test_library_cases_are_valid(name):
     validate_closed_loop(case["closed_loop"], spec)
 
 
-def test_library_has_the_three_cases():
-    assert library.closed_loop_cases() == ["attitude-mpc", "bunt-replan", "flight-level-gust"]
+def test_library_has_its_cases():
+    stacv = [f"stacv-{e}{c}" for e in ("acceleration", "joint-road") for c in ("", "-opt", "-pid")]
+    assert library.closed_loop_cases() == ["attitude-mpc", "bunt-replan", "flight-level-gust", *stacv]
     with pytest.raises(KeyError):
         library.closed_loop_case("nope")
 
@@ -204,3 +205,64 @@ def test_hostile_values_end_as_issues():
     assert "closed_loop.controller.options.a: unknown option" in out
     assert "closed_loop.plant.disturbance.V: expression longer than 20000 characters" in out
     assert any(o.startswith("closed_loop.plant.disturbance.h: ") and o.isprintable() for o in out)
+
+
+# ------------------------------------------------------------------ the STACV controller kinds
+def stacv(kind: str = "hierarchy") -> dict:
+    return {"period": 0.05, "duration": 2.0, "driver": {"initial_speed": 0, "speed": 1.0, "ramp": 1.0},
+            "controller": {"kind": kind}}
+
+
+@pytest.mark.parametrize("kind", ["hierarchy", "pid", "optimal-power"])
+def test_stacv_kinds_load_with_their_defaults(kind):
+    loop = validate_closed_loop(stacv(kind), library.get("stacv"))
+    assert loop.controller.kind == kind and loop.driver.speed == 1.0
+    assert loop.controller.force_bounds.Myc == 8000
+
+
+def test_stacv_pid_gains_and_mpc_weights_are_case_fields():
+    data = stacv("pid")
+    data["controller"]["pid"] = {"u": {"kp": 100, "ki": 10}}
+    loop = validate_closed_loop(data, library.get("stacv"))
+    assert (loop.controller.pid.u.kp, loop.controller.pid.u.ki, loop.controller.pid.u.kd) == (100, 10, 0)
+    assert loop.controller.pid.theta.kp == 40000  # the documented default
+    data["controller"]["pid"] = {"u": {"kp": 100, "kq": 1}, "yaw": {}}
+    assert sorted(issues(data, "stacv")) == ["closed_loop.controller.pid.u.kq: unknown field",
+                                             "closed_loop.controller.pid.yaw: unknown field"]
+    data = stacv()
+    data["controller"]["hierarchy"] = {"steps": 0, "outputs": {"u": -1}}
+    out = issues(data, "stacv")
+    assert [o.split(":")[0] for o in sorted(out)] == ["closed_loop.controller.hierarchy.outputs.u",
+                                                      "closed_loop.controller.hierarchy.steps"]
+
+
+def test_stacv_kinds_need_a_driver_a_duration_and_the_vehicle():
+    data = stacv("pid")
+    del data["driver"], data["duration"]
+    data["start"] = 0.0
+    data["plant"] = {"perturbation": {"u": 0.1}, "noise": {"std": {"u": 0.01}}}
+    data["controller"]["hierarchy"] = {}
+    assert sorted(issues(data, "stacv")) == [
+        "closed_loop.controller.hierarchy: only used when controller.kind is 'hierarchy'",
+        "closed_loop.driver: required when controller.kind is 'pid'",
+        "closed_loop.duration: required when controller.kind is 'pid' (there is no plan to end with)",
+        "closed_loop.plant.noise: not supported by controller.kind 'pid'",
+        "closed_loop.plant.perturbation: not supported by controller.kind 'pid' (plant.parameters is)",
+        "closed_loop.start: not used by controller.kind 'pid': there is no open-loop plan"]
+    (msg,) = issues(stacv(), "hover-attitude")
+    assert msg.startswith("closed_loop.controller.kind: 'hierarchy' flies the semi-track air-cushion vehicle")
+    assert "state X" in msg and "phase expression load_ratio" in msg
+    # A driver or the STACV sections on another kind are named.
+    data = flight()
+    data["driver"] = {"speed": 1}
+    data["controller"]["pid"] = {}
+    assert sorted(issues(data)) == ["closed_loop.controller.pid: only used when controller.kind is 'pid'",
+                                    "closed_loop.driver: only used by the controller kinds hierarchy, pid, "
+                                    "optimal-power"]
+
+
+def test_stacv_plant_parameters_are_checked():
+    data = stacv("optimal-power")
+    data["plant"] = {"parameters": {"soft_kphi": 150000, "x_sft": 1}}
+    (msg,) = issues(data, "stacv")
+    assert msg.startswith("closed_loop.plant.parameters.x_sft: unknown parameter")

@@ -283,3 +283,32 @@ def test_idempotent_replay_of_a_case_request(server):
         other = c.post("/jobs", json={**body, "closed_loop": {"duration": 4.0}}, headers=headers)
         assert paths(assert_problem(other, 422)) == ["header.idempotency-key"]
         wait_for(c, first.json()["id"], timeout=120)
+
+
+@pytest.mark.solve
+def test_a_stacv_case_runs_as_a_job(server):
+    """The joint road under OPT, shortened to 4 s (past the terrain change at t = 3 s): a job by name,
+    its document without an open-loop plan, the STACV figures in it, the same as flown here."""
+    body = {"case": "stacv-joint-road-opt", "closed_loop": {"duration": 4.0}}
+    with server.client() as c:
+        r = c.post("/jobs", json=body)
+        assert r.status_code == 202, r.text
+        job = r.json()
+        assert job["kind"] == "closed-loop" and job["problem"] == "stacv"
+        assert job["closed_loop"]["controller"]["kind"] == "optimal-power"
+        assert job["closed_loop"]["driver"] == {"initial_speed": 1.0, "speed": 1.0, "ramp": 0.0}
+        final = wait_for(c, job["id"], timeout=300)
+        assert final["status"] == "succeeded", final
+        doc = c.get(f"/jobs/{job['id']}/solution").json()
+        events = read_events(c, job["id"])
+    cl = doc["closed_loop"]
+    assert doc["status"] == final["result"]["status"] == "optimal", doc["message"]
+    assert cl["open_loop"] is None and cl["plans"] == [] and len(cl["steps"]) == 80
+    assert cl["real_time_factor"] > 1
+    m = cl["metrics"]
+    assert m["bounds_violated"] == [] and m["load_ratio_hard"] < 0.02 and m["fan_soft"] > 100
+    steps = [e for e in events if e["event"] == "step"]
+    assert [e["data"]["step"] for e in steps] == list(range(80))
+    here = _fly_in_process(body)
+    for name, values in doc["phases"][0]["states"].items():
+        assert values == pytest.approx(here["phases"][0]["states"][name], rel=1e-6, abs=1e-8), name

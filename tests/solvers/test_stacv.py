@@ -6,27 +6,58 @@ the speed best, the optimal-power module alone (OPT) uses the least energy but d
 the reference, roll and pitch stay near zero under MPC.  Case 2 (joint road, 1 m/s, hard road
 then soft terrain from x = 3 m, i.e. t = 3 s): on the hard road the cushion carries almost no
 load, after the change the fan runs and the cushion takes part of the load, and MPC keeps the
-speed with a smaller dip than PID."""
+speed with a smaller dip than PID.
+
+The six flights are the library's closed-loop cases ``stacv-acceleration[-pid|-opt]`` and
+``stacv-joint-road[-pid|-opt]``, flown by ``run_closed_loop`` as a job or ``costate closed-loop``
+would; the figures are the document's ``closed_loop.metrics``."""
 
 from __future__ import annotations
 
 import pytest
 
 from problems import library
-from solvers.closed_loop import stacv
+from problems.closed_loop import validate_case
+from solvers import run_closed_loop
 
 SPEC = library.get("stacv")
-CONTROLLERS = ("mpc", "pid", "opt")
+#: Controller -> the suffix of its case name.
+CONTROLLERS = {"mpc": "", "pid": "-pid", "opt": "-opt"}
+
+
+class Flown:
+    """A case's closed-loop document, its metrics at hand."""
+
+    def __init__(self, name: str):
+        case, spec, loop = validate_case(library.closed_loop_case(name))
+        self.solution = run_closed_loop(spec, loop, case.parameters, case.options)
+        self.metrics = self.solution.closed_loop["metrics"]
+
+
+def fly(experiment: str) -> dict[str, Flown]:
+    return {c: Flown(f"stacv-{experiment}{suffix}") for c, suffix in CONTROLLERS.items()}
 
 
 @pytest.fixture(scope="module")
 def case1():
-    return {c: stacv.run(SPEC, "acceleration", c) for c in CONTROLLERS}
+    return fly("acceleration")
 
 
 @pytest.fixture(scope="module")
 def case2():
-    return {c: stacv.run(SPEC, "joint-road", c) for c in CONTROLLERS}
+    return fly("joint-road")
+
+
+@pytest.mark.parametrize("experiment", ["acceleration", "joint-road"])
+def test_the_three_cases_of_an_experiment_differ_in_the_controller_only(experiment):
+    """The comparison is fair: the same problem, parameters, driver, period and duration."""
+    cases = [dict(library.closed_loop_case(f"stacv-{experiment}{s}")) for s in CONTROLLERS.values()]
+    kinds = []
+    for c in cases:
+        c.pop("title"), c.pop("description")
+        kinds.append(c["closed_loop"].pop("controller")["kind"])
+    assert kinds == ["hierarchy", "pid", "optimal-power"]
+    assert cases[0] == cases[1] == cases[2]
 
 
 def test_case1_mpc_tracks_the_speed_best(case1):
@@ -53,6 +84,8 @@ def test_case1_mpc_keeps_roll_and_pitch_near_zero(case1):
 def test_every_flight_holds_the_spec_bounds(name, request):
     for c, r in request.getfixturevalue(name).items():
         assert r.metrics["bounds_violated"] == [], (c, r.metrics["bounds_violated"])
+        assert r.solution.status == "optimal", (c, r.solution.message)
+        assert r.solution.closed_loop["real_time_factor"] > 1, c
 
 
 def test_case2_hard_road_no_cushion_then_the_fan_starts(case2):
