@@ -308,7 +308,9 @@ def test_a_stacv_case_runs_as_a_job(server):
     m = cl["metrics"]
     assert m["bounds_violated"] == [] and m["load_ratio_hard"] < 0.02 and m["fan_soft"] > 100
     steps = [e for e in events if e["event"] == "step"]
-    assert [e["data"]["step"] for e in steps] == list(range(80))
+    seen = [e["data"]["step"] for e in steps]  # a few a second are stored, the first and last always
+    assert seen[0] == 0 and seen[-1] == 79 and seen == sorted(set(seen))
+    assert steps[0]["data"]["live_solution"] is True
     here = _fly_in_process(body)
     for name, values in doc["phases"][0]["states"].items():
         assert values == pytest.approx(here["phases"][0]["states"][name], rel=1e-6, abs=1e-8), name
