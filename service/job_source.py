@@ -92,8 +92,10 @@ class JobSource:
             return False
         spec_doc = job.pop("spec", None)
         self.job = job
-        if not self.label:
-            self.label = f"{job['problem']} {job['id'][:8]}"
+        if not self.label:  # a closed loop's controller names it in an overlay of controllers
+            loop = job.get("closed_loop")
+            kind = (loop.get("controller") or {}).get("kind") if isinstance(loop, dict) else None
+            self.label = f"{job['problem']}{f' {kind}' if kind else ''} {job['id'][:8]}"
         if isinstance(spec_doc, dict):
             try:
                 self.spec = validate(spec_doc)

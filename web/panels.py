@@ -62,7 +62,7 @@ def build_panels(tracks: Sequence[Track], colors: Sequence[Sequence[tuple[int, i
     x = panel_times(tracks)
     out = []
     several = len(tracks) > 1
-    for group in ("states", "controls", "costates", "tables"):
+    for group in ("states", "controls", "costates", "tables", "outputs"):
         names: list[str] = []
         for tr in tracks:
             for n in tr.names.get(group, []):

@@ -218,6 +218,27 @@ def _hint_axes(spec: Spec | None, solution: Solution) -> tuple[str, list[str], l
     return "phase_space", ["t", *names, *["0"] * (2 - len(names))][:3], []
 
 
+def _loop_outputs(solution: Solution, phase: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """A closed-loop document's ``closed_loop.outputs`` (values at the flown phase's nodes; single-phase
+    flights only), and its driver's reference as ``NAME_ref``: drawn as 2D panels beside the states."""
+    loop = (solution.model_extra or {}).get("closed_loop")
+    if not isinstance(loop, dict) or len(solution.phases) != 1 or solution.phases[0].name != phase:
+        return {}
+    t = np.asarray(solution.phases[0].time, float)
+    out = {}
+    ref = loop.get("reference") if isinstance(loop.get("reference"), dict) else {}
+    items = [(f"{k}_ref", v) for k, v in (ref.get("states") or {}).items()]
+    items += list((loop.get("outputs") or {}).items()) if isinstance(loop.get("outputs"), dict) else []
+    for name, values in items:
+        try:
+            v = np.asarray(values, float)
+        except (TypeError, ValueError):
+            continue
+        if v.shape == t.shape:
+            out[str(name)] = (t, v)
+    return out
+
+
 def build_track(solution: Solution, spec: Spec | None = None, parameters: Mapping[str, Any] | None = None,
                 dense_samples: int = DENSE_SAMPLES) -> Track:
     """Everything the viewer draws for one solution."""
@@ -320,6 +341,8 @@ def build_track(solution: Solution, spec: Spec | None = None, parameters: Mappin
             arr = np.asarray(v, float)
             tt = node_t[:len(arr)]
             series["costates"][n] = (tt, arr[:len(tt)])
+        for n, (tt, vv) in _loop_outputs(solution, ph.name).items():
+            series.setdefault("outputs", {})[n] = (tt, vv)
 
         bounds: dict[str, tuple[float | None, float | None]] = {}
         if spec is not None and spec_index < len(spec.phases):
@@ -354,6 +377,12 @@ def build_track(solution: Solution, spec: Spec | None = None, parameters: Mappin
         for n in pt.series.get("tables", {}):
             if n not in names["tables"]:
                 names["tables"].append(n)
+    outputs = [n for pt in phases for n in pt.series.get("outputs", {})]
+    if outputs:  # a closed loop's recorded outputs (the STACV controllers' load ratio, fan speed, ...)
+        names["outputs"] = list(dict.fromkeys(outputs))
+        loop = (solution.model_extra or {}).get("closed_loop") or {}
+        labels.update({k: str(v) for k, v in (loop.get("output_labels") or {}).items() if k not in labels})
+        units.update({k: str(v) for k, v in (loop.get("output_units") or {}).items()})
     if spec is not None:
         for sp in spec.phases:
             units.update({n: st.unit for n, st in sp.states.items() if st.unit})

@@ -12,7 +12,7 @@ optional fields below carry what they do produce.
 - ``closed_loop.reference``: the driver's speed command at the nodes (``tracking`` is against it,
   not against a plan: ``tracking_reference: "driver"``).
 - ``closed_loop.outputs``: load distribution ratio, fan speed, terrain, powers, track loads at the
-  nodes; ``closed_loop.metrics``: energy, RMS speed error, attitude, load ratio and fan on each
+  nodes (``output_labels``, ``output_units`` say what they are); ``closed_loop.metrics``: energy, RMS speed error, attitude, load ratio and fan on each
   terrain, the speed dip, the bounds the flight leaves (``bounds_violated``, named).
 """
 
@@ -34,8 +34,15 @@ from ..bounds import magnitude
 from ..model import parameter_vector
 from . import stacv
 
-#: Outputs of the spec recorded at the nodes (the viewer's 2D panels read them).
-RECORDED = ("load_ratio", "fan", "soft", "Nc", "Nq", "Fz1", "Fz2", "Fz3", "Fcz")
+#: Outputs of the spec recorded at the nodes (the viewer's 2D panels read them): name -> (what, unit).
+RECORDED = {"load_ratio": ("load distribution ratio: the cushion's share of the weight", ""),
+            "fan": ("fan speed (fan curve, eq. 4)", "rad/s"),
+            "soft": ("terrain under the vehicle (0 hard, 1 soft)", ""),
+            "Nc": ("air-cushion power (eq. 25)", "W"), "Nq": ("track power (eq. 26)", "W"),
+            "Fz1": ("guide-wheel load", "N"), "Fz2": ("left semi-track load", "N"),
+            "Fz3": ("right semi-track load", "N"), "Fcz": ("cushion lift", "N")}
+#: The driver's command, drawn beside them (``closed_loop.reference``).
+REFERENCE = {"u_ref": ("the driver's speed command", "m/s")}
 #: A step event carries the flight so far at most this often (as the generic loop's).
 LIVE_SECONDS = 1.0
 
@@ -112,6 +119,8 @@ def document(spec: Spec, loop: ClosedLoop, params: dict[str, float], r: stacv.Ru
         "driver": loop.driver.model_dump(mode="json") if loop.driver else None,
         "reference": {"time": r.time.tolist(), "states": {"u": r.reference.tolist()}},
         "outputs": {k: r.outputs[k].tolist() for k in RECORDED if k in r.outputs},
+        "output_labels": {k: what for k, (what, _) in {**RECORDED, **REFERENCE}.items()},
+        "output_units": {k: unit for k, (_, unit) in {**RECORDED, **REFERENCE}.items() if unit},
         "metrics": m,
     }
     times = r.time.tolist()

@@ -158,3 +158,40 @@ def test_a_ringing_control_becomes_a_note(brach):
         {"kind": "ringing", "phase": "descent", "item": "controls.theta", "message": "control theta zigzags"},
         {"kind": "on_bound", "item": "controls.theta", "fraction": 0.6}]})
     assert build_track(noted, spec).notes == ["control theta zigzags"]
+
+
+def _stacv_flight(name: str, duration: float):
+    from problems.closed_loop import validate_case
+    from solvers import run_closed_loop
+
+    doc = library.closed_loop_case(name)
+    doc["closed_loop"] = {**doc["closed_loop"], "duration": duration}
+    case, spec, loop = validate_case(doc)
+    return spec, run_closed_loop(spec, loop, case.parameters)
+
+
+def test_a_stacv_flight_draws_its_attitude_outputs_and_reference():
+    """The STACV document (no open-loop plan): the flown path with the body's attitude, the states
+    (roll, pitch, bounce) and chamber pressures as panels, and its recorded outputs (load ratio, fan
+    speed, the driver's command) in their own group, labelled, with units; two controllers overlay."""
+    spec, mpc = _stacv_flight("stacv-joint-road", 1.0)
+    _, opt = _stacv_flight("stacv-joint-road-opt", 1.0)
+    tr = build_track(mpc, spec)
+    assert tr.mode == "position" and tr.phases[0].angles is not None
+    assert {"phi", "theta", "zb", "X", "Y"} <= set(tr.names["states"])
+    assert {"P1", "P2", "P3", "P4"} <= set(tr.names["controls"])
+    assert tr.names["outputs"][0] == "u_ref" and {"load_ratio", "fan", "Nc"} <= set(tr.names["outputs"])
+    t, fan = tr.phases[0].series["outputs"]["fan"]
+    np.testing.assert_allclose(t, mpc.phases[0].time)
+    np.testing.assert_allclose(fan, mpc.closed_loop["outputs"]["fan"])
+    # The held controls between the period boundaries: constant over each period.
+    tt, p1 = tr.phases[0].series["controls"]["P1"]
+    inside = (tt > 0.5 + 1e-9) & (tt < 0.55 - 1e-9)
+    assert inside.any() and np.ptp(p1[inside]) < 1e-12
+    panels = build_panels([tr, build_track(opt, spec)], [[(255, 0, 0)], [(0, 0, 255)]], ["hierarchy", "optimal-power"])
+    by = {(p.group, p.name): p for p in panels}
+    fan_panel = by[("outputs", "fan")]
+    assert fan_panel.title == "fan · fan speed (fan curve, eq. 4) [rad/s]"
+    assert [s["label"] for s in fan_panel.series] == ["hierarchy run", "optimal-power run"]
+    assert by[("outputs", "load_ratio")].title.startswith("load_ratio · load distribution ratio")
+    assert ("states", "theta") in by and ("controls", "P4") in by
