@@ -227,8 +227,8 @@ def _loop_outputs(solution: Solution, phase: str) -> dict[str, tuple[np.ndarray,
     t = np.asarray(solution.phases[0].time, float)
     out = {}
     ref = loop.get("reference") if isinstance(loop.get("reference"), dict) else {}
-    items = [(f"{k}_ref", v) for k, v in (ref.get("states") or {}).items()]
-    items += list((loop.get("outputs") or {}).items()) if isinstance(loop.get("outputs"), dict) else []
+    items = list((loop.get("outputs") or {}).items()) if isinstance(loop.get("outputs"), dict) else []
+    items += [(f"{k}_ref", v) for k, v in (ref.get("states") or {}).items()]
     for name, values in items:
         try:
             v = np.asarray(values, float)

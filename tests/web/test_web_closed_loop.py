@@ -146,3 +146,50 @@ def test_index_submits_a_closed_loop_case_and_marks_its_row(server, new_context)
     with server.client() as c:
         job = c.get(f"/jobs/{job_id}").json()
     assert job["kind"] == "closed-loop" and job["closed_loop"]["controller"]["horizon"]["kind"] == "receding"
+
+
+def test_the_three_stacv_controllers_of_an_experiment_overlay(server, new_context, tmp_path):
+    """Case 2 (the joint road, shortened to 4 s: past the terrain change at t = 3 s) under the
+    hierarchy, PID and OPT as one overlay: three flown paths, members named by their controller, the
+    attitude, pressures and the recorded outputs (load ratio, fan speed, the driver's command) as panels."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    from .helpers import close_toasts
+
+    with server.client() as c:
+        ids = [submit(c, {"case": f"stacv-joint-road{s}", "closed_loop": {"duration": 4.0}})
+               for s in ("", "-pid", "-opt")]
+        for j in ids:
+            assert wait_for(c, j, timeout=300)["status"] == "succeeded"
+    ctx, _ = new_context()
+    page = ctx.new_page()
+    open_viewer(page, f"{server.url}/jobs/{','.join(ids)}/viewer/")
+    wait_for_nodes(page, [f"/solutions/m{k}/path/run" for k in range(3)])
+    for kind, j in zip(("hierarchy", "pid", "optimal-power"), ids):
+        assert page.get_by_role("checkbox", name=f"stacv {kind} {j[:8]}").count() == 1
+    expected = {"States": ["phi [rad]", "theta [rad]", "zb [m]", "X [m]", "Y [m]"],
+                "Controls": ["P1", "P2", "P3", "P4"],
+                "Outputs": ["load_ratio · load distribution ratio: the cushion's share of the weight",
+                            "fan · fan speed (fan curve, eq. 4) [rad/s]",
+                            "u_ref · the driver's speed command [m/s]"]}
+    for tab, titles in expected.items():
+        page.get_by_role("tab", name=tab, exact=True).click()
+        page.wait_for_timeout(300)
+        shown = page.locator(".u-title").evaluate_all(
+            "els => els.filter(e => e.offsetParent !== null).map(e => e.textContent)")
+        assert set(titles) <= set(shown), (tab, shown)
+    close_toasts(page)
+    page.get_by_role("slider").first.focus()  # the time to the end: on the soft terrain, the fan running
+    page.keyboard.press("End")
+    page.wait_for_timeout(1500)
+    png = page.screenshot(full_page=True)
+    (tmp_path / "stacv-overlay.png").write_bytes(png)
+    fan = page.locator(".u-title", has_text="fan · fan speed").locator("xpath=..")
+    fan.scroll_into_view_if_needed()
+    page.wait_for_timeout(500)
+    (tmp_path / "stacv-panels.png").write_bytes(page.screenshot(full_page=True))
+    a = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    assert len(np.unique(a.reshape(-1, 3), axis=0)) > 50  # not blank

@@ -180,7 +180,7 @@ def test_a_stacv_flight_draws_its_attitude_outputs_and_reference():
     assert tr.mode == "position" and tr.phases[0].angles is not None
     assert {"phi", "theta", "zb", "X", "Y"} <= set(tr.names["states"])
     assert {"P1", "P2", "P3", "P4"} <= set(tr.names["controls"])
-    assert tr.names["outputs"][0] == "u_ref" and {"load_ratio", "fan", "Nc"} <= set(tr.names["outputs"])
+    assert tr.names["outputs"][:2] == ["load_ratio", "fan"] and {"Nc", "u_ref"} <= set(tr.names["outputs"])
     t, fan = tr.phases[0].series["outputs"]["fan"]
     np.testing.assert_allclose(t, mpc.phases[0].time)
     np.testing.assert_allclose(fan, mpc.closed_loop["outputs"]["fan"])
