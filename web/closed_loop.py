@@ -62,6 +62,8 @@ def figures_of(loop: Mapping[str, Any]) -> dict[str, Any]:
             "violations": {k: v for k, v in violations.items() if k not in auxiliary},
             "auxiliary": {k: v for k, v in violations.items() if k in auxiliary},
             "soft_outputs": dict(loop.get("soft_output_violations") or {}), "unsolved_steps": len(bad),
+            "tracking_reference": str(loop.get("tracking_reference") or "open-loop plan"),
+            "metrics": {k: v for k, v in (loop.get("metrics") or {}).items() if isinstance(v, (int, float))},
             "first_unsolved": (bad[0].get("step"), bad[0].get("status")) if bad else None}
 
 

@@ -159,8 +159,10 @@ class LoopDrawing:
         f = lv.figures
         lines.append(self.summary())
         if f["tracking"]:
-            lines.append("tracking error (rms, flown − open-loop plan): "
+            lines.append(f"tracking error (rms, flown − {md(f['tracking_reference'])}): "
                          + " · ".join(f"{md(k)} {number(v)}" for k, v in f["tracking"].items()))
+        if f["metrics"]:  # a controller's own figures of merit (the STACV's energy, load ratio, fan speed)
+            lines.append("figures: " + " · ".join(f"{md(k)} {number(v)}" for k, v in f["metrics"].items()))
         violated = sorted(((k, v) for k, v in f["violations"].items() if v), key=lambda kv: -kv[1])
         if violated:
             lines.append("largest violations: " + " · ".join(f"{md(k)} {number(v)}" for k, v in violated[:6]))

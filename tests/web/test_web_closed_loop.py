@@ -193,3 +193,15 @@ def test_the_three_stacv_controllers_of_an_experiment_overlay(server, new_contex
     (tmp_path / "stacv-panels.png").write_bytes(page.screenshot(full_page=True))
     a = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
     assert len(np.unique(a.reshape(-1, 3), axis=0)) > 50  # not blank
+
+    # One of them alone: its "Closed loop" folder says what the tracking is against, and its figures.
+    page = ctx.new_page()
+    open_viewer(page, f"{server.url}/jobs/{ids[0]}/viewer/")
+    wait_for_nodes(page, ["/solutions/m0/path/run"])
+    page.wait_for_function("() => document.body.innerText.includes('figures: ')", timeout=30000)
+    body = page.locator("body").inner_text()
+    assert "closed loop (hierarchy): 80 steps of 0.05 s" in body and "real-time factor" in body
+    assert "tracking error (rms, flown − driver): u" in body
+    assert "load_ratio_soft" in body and "fan_hard" in body and "energy" in body
+    assert "no constraint violated on the flight" in body
+    (tmp_path / "stacv-single.png").write_bytes(page.screenshot(full_page=True))
