@@ -311,13 +311,18 @@ class _Checker:
                                         f"{len(self.spec.phases)} phases)")
             return
         ph = self.spec.phases[0]
-        missing = [f"state {n}" for n in STACV_STATES if n not in ph.states]
+        missing = []
+        states = [n for n in STACV_STATES if n not in ph.states]
+        if states:
+            missing.append(f"the states {', '.join(states)}")
         if tuple(ph.controls) != STACV_CONTROLS:
-            missing.append(f"the controls {', '.join(STACV_CONTROLS)} in this order")
-        missing += [f"phase expression {n}" for n in STACV_EXPRESSIONS if n not in ph.expressions]
+            missing.append(f"the controls {', '.join(STACV_CONTROLS)} (in this order)")
+        expressions = [n for n in STACV_EXPRESSIONS if n not in ph.expressions]
+        if expressions:
+            missing.append(f"the phase expressions {', '.join(expressions)}")
         if missing:
             self.add("controller.kind", f"'{kind}' flies the semi-track air-cushion vehicle (library 'stacv'); "
-                                        f"this spec lacks {', '.join(missing)}")
+                                        f"this spec lacks {'; '.join(missing)}")
 
     def controller(self, c: Controller) -> None:
         if self.spec.discrete_controls:

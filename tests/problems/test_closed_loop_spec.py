@@ -251,7 +251,7 @@ def test_stacv_kinds_need_a_driver_a_duration_and_the_vehicle():
         "closed_loop.start: not used by controller.kind 'pid': there is no open-loop plan"]
     (msg,) = issues(stacv(), "hover-attitude")
     assert msg.startswith("closed_loop.controller.kind: 'hierarchy' flies the semi-track air-cushion vehicle")
-    assert "state X" in msg and "phase expression load_ratio" in msg
+    assert "the states X, Y, u, v, zb, w;" in msg and "the phase expressions Fx, " in msg
     # A driver or the STACV sections on another kind are named.
     data = flight()
     data["driver"] = {"speed": 1}

@@ -76,8 +76,13 @@ def test_bad_closed_loop_is_422_naming_the_path(server):
         assert paths(body) == ["closed_loop.period"]
 
         body = assert_problem(c.post("/jobs", json={"case": "flight-level-gust",
-                                                    "closed_loop": {"controller": {"kind": "pid"}}}), 422)
+                                                    "closed_loop": {"controller": {"kind": "lqr"}}}), 422)
         assert paths(body) == ["closed_loop.controller.kind"]
+        # A STACV controller kind on another problem: what it lacks is named.
+        body = assert_problem(c.post("/jobs", json={"case": "flight-level-gust",
+                                                    "closed_loop": {"controller": {"kind": "pid"}}}), 422)
+        assert set(paths(body)) == {"closed_loop.controller.kind", "closed_loop.driver", "closed_loop.duration",
+                                    "closed_loop.plant.disturbance", "closed_loop.plant.noise"}
 
         body = assert_problem(c.post("/jobs", json={"case": "no-such-case"}), 404)
         assert paths(body) == ["case"]
