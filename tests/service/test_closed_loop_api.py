@@ -291,7 +291,7 @@ def test_idempotent_replay_of_a_case_request(server):
 
 
 @pytest.mark.solve
-def test_a_stacv_case_runs_as_a_job(server):
+def test_a_stacv_case_runs_as_a_job(server, tmp_path):
     """The joint road under OPT, shortened to 4 s (past the terrain change at t = 3 s): a job by name,
     its document without an open-loop plan, the STACV figures in it, the same as flown here."""
     body = {"case": "stacv-joint-road-opt", "closed_loop": {"duration": 4.0}}
@@ -319,3 +319,10 @@ def test_a_stacv_case_runs_as_a_job(server):
     here = _fly_in_process(body)
     for name, values in doc["phases"][0]["states"].items():
         assert values == pytest.approx(here["phases"][0]["states"][name], rel=1e-6, abs=1e-8), name
+
+    # The same by the console script, as README says.
+    short = tmp_path / "short.yaml"
+    short.write_text("duration: 1\n")
+    r = costate("submit", "stacv-joint-road-opt", "--closed-loop", str(short), "--wait", "--server", server.url)
+    job_id = r.stdout.strip()
+    assert len(job_id) == 32 and f"{job_id}: succeeded" in r.stderr and r.returncode == 0, r.stderr
