@@ -80,7 +80,7 @@ def document(spec: Spec, loop: ClosedLoop, params: dict[str, float], r: stacv.Ru
     ph = spec.resolved_phase(0)
     n = len(r.step_seconds)
     steps = [{"step": k, "t": float(r.time[k]), "measured": {s: float(v[k]) for s, v in r.states.items()},
-              "control": [float(v[k]) for v in r.controls.values()], "status": r.statuses[k],
+              "control": {c: float(v[k]) for c, v in r.controls.items()}, "status": r.statuses[k],
               "solve_seconds": r.step_seconds[k], "nlp_iterations": None, "objective": None,
               "max_violation": 0.0} for k in range(n)]
     violations, relative = {}, {}

@@ -12,7 +12,7 @@ import pytest
 import scipy.linalg
 
 from problems import SpecError, library, validate
-from problems.closed_loop import validate_case, validate_closed_loop
+from problems.closed_loop import STACV_KINDS, validate_case, validate_closed_loop
 from problems.solution import Solution
 from solvers import run_closed_loop
 
@@ -26,7 +26,12 @@ def fly(case: dict, events: list | None = None):
                            progress=events.append if events is not None else None), spec, loop
 
 
-@pytest.mark.parametrize("name", library.closed_loop_cases())
+#: The cases flying a plan (the STACV kinds track a driver and make none: tests/solvers/test_stacv.py).
+PLANNED = [n for n in library.closed_loop_cases()
+           if library.closed_loop_case(n)["closed_loop"].get("controller", {}).get("kind") not in STACV_KINDS]
+
+
+@pytest.mark.parametrize("name", PLANNED)
 def test_library_case_flies_to_the_end(name):
     events: list = []
     sol, spec, loop = fly(library.closed_loop_case(name), events)

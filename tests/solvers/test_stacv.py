@@ -88,6 +88,29 @@ def test_every_flight_holds_the_spec_bounds(name, request):
         assert r.solution.closed_loop["real_time_factor"] > 1, c
 
 
+def test_the_document_of_a_flight(case2):
+    """The closed-loop document without plans: steps with the generic loop's keys, the held control
+    constant over each period and equal to the step's, the figures of the run."""
+    sol = case2["pid"].solution
+    cl = sol.closed_loop
+    assert cl["open_loop"] is None and cl["plans"] == [] and cl["controller"] == "pid"
+    keys = {"step", "t", "measured", "control", "status", "solve_seconds", "nlp_iterations", "objective",
+            "max_violation"}
+    assert all(keys <= set(s) for s in cl["steps"]) and len(cl["steps"]) == 160
+    ph = sol.phases[0]
+    assert ph.time == pytest.approx([0.05 * k for k in range(161)])
+    for k in (0, 60, 159):
+        step = cl["steps"][k]
+        t = ph.time[k]
+        sampled = sol.sample([t + 0.01, t + 0.04])
+        for c, v in step["control"].items():
+            assert sampled["controls"][c] == pytest.approx([v, v], abs=1e-12), (k, c)
+        assert step["measured"] == {s: pytest.approx(ph.states[s][k]) for s in ph.states}
+    assert cl["reference"]["states"]["u"] == pytest.approx([1.0] * 161)
+    assert cl["tracking"]["u"] == pytest.approx(case2["pid"].metrics["rms_speed_error"])
+    assert set(cl["violations"]) == {f"run.bounds.{s}" for s in ph.states}
+
+
 def test_case2_hard_road_no_cushion_then_the_fan_starts(case2):
     for c, r in case2.items():
         m = r.metrics
