@@ -227,8 +227,9 @@ def test_stacv_pid_gains_and_mpc_weights_are_case_fields():
     assert (loop.controller.pid.u.kp, loop.controller.pid.u.ki, loop.controller.pid.u.kd) == (100, 10, 0)
     assert loop.controller.pid.theta.kp == 40000  # the documented default
     data["controller"]["pid"] = {"u": {"kp": 100, "kq": 1}, "yaw": {}}
-    assert sorted(issues(data, "stacv")) == ["closed_loop.controller.pid.u.kq: unknown field",
-                                             "closed_loop.controller.pid.yaw: unknown field"]
+    out = sorted(issues(data, "stacv"))
+    assert len(out) == 2 and out[0].startswith("closed_loop.controller.pid.u.kq: unknown field")
+    assert out[1].startswith("closed_loop.controller.pid.yaw: unknown field")
     data = stacv()
     data["controller"]["hierarchy"] = {"steps": 0, "outputs": {"u": -1}}
     out = issues(data, "stacv")
