@@ -106,7 +106,8 @@ class LoopDrawing:
         for name in self.plan_nodes - added:
             scene.remove_by_name(name)
         self.plan_nodes = added
-        self.plan_text.content = text or "no plans yet"
+        done = lv is not None and not lv.plans and self.viewer.sources[0].done  # (the STACV kinds plan nothing)
+        self.plan_text.content = text or ("this controller makes no plans" if done else "no plans yet")
 
     def _picked(self) -> Plan:
         assert self.view is not None

@@ -203,5 +203,8 @@ def test_the_three_stacv_controllers_of_an_experiment_overlay(server, new_contex
     assert "closed loop (hierarchy): 80 steps of 0.05 s" in body and "real-time factor" in body
     assert "tracking error (rms, flown − driver): u" in body
     assert "load_ratio_soft" in body and "fan_hard" in body and "energy" in body
-    assert "no constraint violated on the flight" in body
+    assert "no constraint violated on the flight" in body and "this controller makes no plans" in body
+    page.get_by_role("tab", name="States", exact=True).click()
+    page.locator(".u-title", has_text="theta").first.scroll_into_view_if_needed()
+    page.wait_for_timeout(500)
     (tmp_path / "stacv-single.png").write_bytes(page.screenshot(full_page=True))
