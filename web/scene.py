@@ -228,7 +228,8 @@ def _loop_outputs(solution: Solution, phase: str) -> dict[str, tuple[np.ndarray,
     out = {}
     ref = loop.get("reference") if isinstance(loop.get("reference"), dict) else {}
     items = list((loop.get("outputs") or {}).items()) if isinstance(loop.get("outputs"), dict) else []
-    items += [(f"{k}_ref", v) for k, v in (ref.get("states") or {}).items()]
+    states = ref.get("states") if isinstance(ref.get("states"), dict) else {}
+    items += [(f"{k}_ref", v) for k, v in states.items()]
     for name, values in items:
         try:
             v = np.asarray(values, float)
