@@ -76,8 +76,13 @@ def test_bad_closed_loop_is_422_naming_the_path(server):
         assert paths(body) == ["closed_loop.period"]
 
         body = assert_problem(c.post("/jobs", json={"case": "flight-level-gust",
-                                                    "closed_loop": {"controller": {"kind": "pid"}}}), 422)
+                                                    "closed_loop": {"controller": {"kind": "lqr"}}}), 422)
         assert paths(body) == ["closed_loop.controller.kind"]
+        # A STACV controller kind on another problem: what it lacks is named.
+        body = assert_problem(c.post("/jobs", json={"case": "flight-level-gust",
+                                                    "closed_loop": {"controller": {"kind": "pid"}}}), 422)
+        assert set(paths(body)) == {"closed_loop.controller.kind", "closed_loop.driver", "closed_loop.duration",
+                                    "closed_loop.plant.disturbance", "closed_loop.plant.noise"}
 
         body = assert_problem(c.post("/jobs", json={"case": "no-such-case"}), 404)
         assert paths(body) == ["case"]
@@ -283,3 +288,41 @@ def test_idempotent_replay_of_a_case_request(server):
         other = c.post("/jobs", json={**body, "closed_loop": {"duration": 4.0}}, headers=headers)
         assert paths(assert_problem(other, 422)) == ["header.idempotency-key"]
         wait_for(c, first.json()["id"], timeout=120)
+
+
+@pytest.mark.solve
+def test_a_stacv_case_runs_as_a_job(server, tmp_path):
+    """The joint road under OPT, shortened to 4 s (past the terrain change at t = 3 s): a job by name,
+    its document without an open-loop plan, the STACV figures in it, the same as flown here."""
+    body = {"case": "stacv-joint-road-opt", "closed_loop": {"duration": 4.0}}
+    with server.client() as c:
+        r = c.post("/jobs", json=body)
+        assert r.status_code == 202, r.text
+        job = r.json()
+        assert job["kind"] == "closed-loop" and job["problem"] == "stacv"
+        assert job["closed_loop"]["controller"]["kind"] == "optimal-power"
+        assert job["closed_loop"]["driver"] == {"initial_speed": 1.0, "speed": 1.0, "ramp": 0.0}
+        final = wait_for(c, job["id"], timeout=300)
+        assert final["status"] == "succeeded", final
+        doc = c.get(f"/jobs/{job['id']}/solution").json()
+        events = read_events(c, job["id"])
+    cl = doc["closed_loop"]
+    assert doc["status"] == final["result"]["status"] == "optimal", doc["message"]
+    assert cl["open_loop"] is None and cl["plans"] == [] and len(cl["steps"]) == 80
+    assert cl["real_time_factor"] > 1
+    m = cl["metrics"]
+    assert m["bounds_violated"] == [] and m["load_ratio_hard"] < 0.02 and m["fan_soft"] > 100
+    steps = [e for e in events if e["event"] == "step"]
+    seen = [e["data"]["step"] for e in steps]  # a few a second are stored, the first and last always
+    assert seen[0] == 0 and seen[-1] == 79 and seen == sorted(set(seen))
+    assert steps[0]["data"]["live_solution"] is True
+    here = _fly_in_process(body)
+    for name, values in doc["phases"][0]["states"].items():
+        assert values == pytest.approx(here["phases"][0]["states"][name], rel=1e-6, abs=1e-8), name
+
+    # The same by the console script, as README says.
+    short = tmp_path / "short.yaml"
+    short.write_text("duration: 1\n")
+    r = costate("submit", "stacv-joint-road-opt", "--closed-loop", str(short), "--wait", "--server", server.url)
+    job_id = r.stdout.strip()
+    assert len(job_id) == 32 and f"{job_id}: succeeded" in r.stderr and r.returncode == 0, r.stderr
