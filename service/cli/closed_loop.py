@@ -46,6 +46,12 @@ def summary(solution: Any) -> str:
         lines.append(f"objective   flown {solution.objective:.6g}, open-loop plan {cl['open_loop']['objective']:.6g}")
     if cl.get("tracking"):
         lines.append("tracking    " + ", ".join(f"{k} {v:.3g}" for k, v in cl["tracking"].items()) + " (rms)")
+    figures = {k: v for k, v in (cl.get("metrics") or {}).items()
+               if isinstance(v, (int, float)) and k not in ("real_time_factor", "rms_speed_error")}
+    if figures:  # (a controller's own figures: a STACV flight's energy, load ratio, fan speed)
+        lines.append("figures     " + ", ".join(f"{k} {v:.4g}" for k, v in figures.items()))
+    if (cl.get("metrics") or {}).get("bounds_violated"):
+        lines.append("bounds      violated: " + ", ".join(cl["metrics"]["bounds_violated"]))
     aux = set(cl.get("auxiliary_constraints", []))
     worst = {k: v for k, v in cl.get("violations", {}).items() if v > 0}
     if worst:

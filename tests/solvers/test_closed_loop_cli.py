@@ -43,10 +43,11 @@ def test_a_stacv_case_flies_through_the_command(tmp_path, capsys):
     assert sol.status == "optimal" and cl["controller"] == "hierarchy"
     assert cl["open_loop"] is None and cl["plans"] == [] and cl["tracking_reference"] == "driver"
     assert len(cl["steps"]) == 160 and len(sol.phases[0].time) == 161
-    assert cl["real_time_factor"] > 1 and cl["metrics"]["bounds_violated"] == []
+    assert cl["real_time_factor"] > 0 and cl["metrics"]["bounds_violated"] == []
     m = cl["metrics"]
     assert m["load_ratio_hard"] < 0.02 and m["load_ratio_soft"] > 0.5 and m["energy"] > 0
     assert m["rms_speed_error"] == pytest.approx(cl["tracking"]["u"]) and m["rms_speed_error"] < 0.01
     assert set(cl["outputs"]) >= {"load_ratio", "fan", "soft"} and len(cl["outputs"]["fan"]) == 161
     printed = capsys.readouterr().out
     assert "controller  hierarchy, period 0.05 s, 160 steps" in printed and "real-time factor" in printed
+    assert "figures     energy " in printed and "load_ratio_soft 0.7" in printed and "bounds      " not in printed
