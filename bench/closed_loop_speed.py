@@ -25,9 +25,7 @@ from __future__ import annotations
 import argparse
 import copy
 import os
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from datetime import datetime
@@ -39,7 +37,7 @@ from problems import library  # noqa: E402
 from problems.closed_loop import validate_case  # noqa: E402
 from solvers import cache, run_closed_loop  # noqa: E402
 
-from sections import write_section  # noqa: E402
+from sections import machine, write_section  # noqa: E402
 
 SECTION = "## Closed loop"
 #: Controller options that check every plan, as a solve does by default.
@@ -77,15 +75,6 @@ def with_checked(name: str) -> dict[str, float | str | int]:
     return row
 
 
-def machine() -> str:
-    try:
-        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout.splitlines()[:10]
-    except (OSError, subprocess.SubprocessError):
-        lscpu = []
-    fields = {k.strip(): v.strip() for k, _, v in (line.partition(":") for line in lscpu)}
-    cpu = fields.get("Model name", platform.processor() or "unknown CPU")
-    return (f"{cpu}, {fields.get('CPU(s)', os.cpu_count())} CPUs ({fields.get('Architecture', platform.machine())}), "
-            f"Linux {platform.release()}, Python {platform.python_version()}")
 
 
 def table(rows: list[dict]) -> str:

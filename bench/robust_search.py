@@ -26,8 +26,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from closed_loop_speed import machine  # noqa: E402
-from sections import write_section  # noqa: E402
+
+from sections import machine, write_section  # noqa: E402
 
 SECTION = "## Robust search"
 #: Table 3 (W -> J, bunt phase duration, tf2), PROBLEMS.md B3

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import platform
 import re
 from pathlib import Path
 
@@ -20,3 +22,20 @@ def write_section(path: Path, section: str) -> None:
     else:
         text = text.rstrip("\n") + "\n\n" + section
     path.write_text(text)
+
+
+def machine() -> str:
+    """The machine a run is on, for a section's first line: CPU, cores, OS, Python."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return (f"{cpu}, {os.cpu_count()} CPUs ({platform.machine()}), {platform.system()} {platform.release()}, "
+            f"Python {platform.python_version()}")
+
+
+def load_average() -> str:
+    """``os.getloadavg()`` as ``8.3 / 8.4 / 7.8 (1/5/15 min)``."""
+    return " / ".join(f"{v:.1f}" for v in os.getloadavg()) + " (1/5/15 min)"

@@ -24,8 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from problems import library  # noqa: E402
 from solvers import cache, solve  # noqa: E402
 
-from closed_loop_speed import machine  # noqa: E402
-from sections import write_section  # noqa: E402
+
+from sections import machine, write_section  # noqa: E402
 
 SECTION = "## Singular arcs"
 PROBLEM = "flight-level-climb"

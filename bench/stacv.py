@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 from datetime import datetime, timezone
@@ -34,30 +33,18 @@ from problems import library  # noqa: E402
 from problems.closed_loop import validate_case  # noqa: E402
 from solvers import run_closed_loop  # noqa: E402
 
-from sections import write_section  # noqa: E402
+from sections import load_average, machine, write_section  # noqa: E402
 
 SECTION = "## Closed loop: STACV"
 
 
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = " / ".join(f"{v:.1f}" for v in os.getloadavg())
-    return (f"{cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}; load average {load} "
-            "(1/5/15 min) when the run started")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--update", type=Path, help="rewrite this file's '## Closed loop: STACV' section")
     args = ap.parse_args()
-    header = machine()
+    header = f"{machine()}; load average {load_average()} when the run started"
     rows = []
     for exp in ("acceleration", "joint-road"):
         for c, suffix in (("mpc", ""), ("pid", "-pid"), ("opt", "-opt")):

@@ -213,3 +213,13 @@ def close_toasts(page: Any) -> None:
 def launch(playwright: Any) -> Any:
     assert Path(CHROMIUM).exists(), "Debian's chromium is missing (scripts/test.sh installs it)"
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+def assert_panel_titles(page: Any, expected: dict[str, list[str]]) -> None:
+    """Each 2D-panel tab (``"States"``) shows at least these plot titles once clicked."""
+    for tab, titles in expected.items():
+        page.get_by_role("tab", name=tab, exact=True).click()
+        page.wait_for_timeout(300)
+        shown = page.locator(".u-title").evaluate_all(
+            "els => els.filter(e => e.offsetParent !== null).map(e => e.textContent)")
+        assert set(titles) <= set(shown), (tab, shown)

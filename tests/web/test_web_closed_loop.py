@@ -10,7 +10,8 @@ import time
 
 import pytest
 
-from .helpers import node_bytes, open_viewer, pose, scene_names, submit, wait_for, wait_for_nodes
+from .helpers import (assert_panel_titles, close_toasts, node_bytes, open_viewer, pose, scene_names, submit, wait_for,
+                      wait_for_nodes)
 
 FLOWN = "/solutions/m0/path/track"
 FLOWN_NODES = "/solutions/m0/nodes/track"  # a flight's nodes: the LGR points of the periods flown
@@ -157,8 +158,6 @@ def test_the_three_stacv_controllers_of_an_experiment_overlay(server, new_contex
     import numpy as np
     from PIL import Image
 
-    from .helpers import close_toasts
-
     with server.client() as c:
         ids = [submit(c, {"case": f"stacv-joint-road{s}", "closed_loop": {"duration": 4.0}})
                for s in ("", "-pid", "-opt")]
@@ -175,12 +174,7 @@ def test_the_three_stacv_controllers_of_an_experiment_overlay(server, new_contex
                 "Outputs": ["load_ratio · load distribution ratio: the cushion's share of the weight",
                             "fan · fan speed (fan curve, eq. 4) [rad/s]",
                             "u_ref · the driver's speed command [m/s]"]}
-    for tab, titles in expected.items():
-        page.get_by_role("tab", name=tab, exact=True).click()
-        page.wait_for_timeout(300)
-        shown = page.locator(".u-title").evaluate_all(
-            "els => els.filter(e => e.offsetParent !== null).map(e => e.textContent)")
-        assert set(titles) <= set(shown), (tab, shown)
+    assert_panel_titles(page, expected)
     close_toasts(page)
     page.get_by_role("slider").first.focus()  # the time to the end: on the soft terrain, the fan running
     page.keyboard.press("End")

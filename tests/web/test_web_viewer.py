@@ -12,8 +12,8 @@ import time
 import httpx
 import pytest
 
-from .helpers import (close_toasts, node_bytes, open_viewer, port_open, pose, scene_names, submit, wait_for,
-                         wait_for_nodes)
+from .helpers import (assert_panel_titles, close_toasts, node_bytes, open_viewer, port_open, pose, scene_names,
+                      submit, wait_for, wait_for_nodes)
 
 VEHICLE = "/solutions/m0/vehicle"
 BUNT_NODES = ["/solutions/m0/path/cruise", "/solutions/m0/path/bunt", "/solutions/m0/nodes/cruise",
@@ -127,12 +127,7 @@ def test_finished_bunt_scene_slider_playback_and_screenshot(server, bunt, new_co
                            "psi [rad]"],
                 "Controls": ["alpha [rad]", "beta [rad]", "T [N]", "s [m]"],
                 "Costates": ["λ_x · downrange", "λ_v", "λ_gamma", "λ_psi"]}
-    for tab, titles in expected.items():
-        page.get_by_role("tab", name=tab, exact=True).click()
-        page.wait_for_timeout(300)
-        shown = page.locator(".u-title").evaluate_all(
-            "els => els.filter(e => e.offsetParent !== null).map(e => e.textContent)")
-        assert set(titles) <= set(shown), (tab, shown)
+    assert_panel_titles(page, expected)
 
     # A screenshot that is not blank: the scene area holds both phases' colours.
     page.get_by_role("tab", name="States", exact=True).click()
