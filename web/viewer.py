@@ -268,11 +268,15 @@ class Viewer:
                         self.tracks[i] = None
             if self.loop_drawing is not None:
                 self.loop_drawing.build()
-            if refit or self.layout is None or not all(self.layout.covers(t) for t in self._fitted_tracks()):
+            refitted = refit or self.layout is None or not all(self.layout.covers(t) for t in self._fitted_tracks())
+            if refitted:
                 self._fit_layout()
-                self._draw_static()
+            # The solution first, then the grid and the axis labels, then the 2D panels: a browser
+            # that connects is sent the scene in this order, and draws the trajectory first.
             for i in range(len(self.sources)):
                 self._draw_member(i)
+            if refitted:
+                self._draw_static()
             if self.loop_drawing is not None:
                 self.loop_drawing.draw()
             self._update_time_range()

@@ -142,6 +142,39 @@ def test_finished_bunt_scene_slider_playback_and_screenshot(server, bunt, new_co
     assert ((r - b > 100) & (r > g + 30)).sum() > 200, "no orange (phase 'bunt') pixels"
 
 
+#: in the page before its own scripts: when the solution's path, the grid and the first 2D plot are
+#: first seen (sampled every 5 ms)
+FIRST_SEEN = """
+window.__seen = {};
+const t0 = performance.now();
+const look = () => {
+  const m = window.__seen, tree = window.__viserSceneTree && window.__viserSceneTree.getState();
+  if (tree && m.path === undefined && Object.keys(tree).some(n => n.startsWith('/solutions/m0/path/')))
+    m.path = performance.now() - t0;
+  if (tree && m.grid === undefined && '/grid' in tree) m.grid = performance.now() - t0;
+  if (m.plot === undefined && document.querySelector('.u-title')) m.plot = performance.now() - t0;
+  if (m.path === undefined || m.grid === undefined || m.plot === undefined) setTimeout(look, 5);
+};
+setTimeout(look, 5);
+"""
+
+
+def test_the_solution_is_drawn_before_the_decorations_and_the_panels(server, bunt, new_context):
+    """Issue 21: the scene as soon as the page loads, the solution first: its path reaches the browser
+    before the grid and the axis labels, and before the first 2D plot."""
+    ctx, _ = new_context()
+    page = ctx.new_page()
+    page.add_init_script(FIRST_SEEN)
+    page.goto(f"{server.url}/jobs/{bunt}/viewer/")
+    page.wait_for_function("() => ['path', 'grid', 'plot'].every(k => window.__seen[k] !== undefined)",
+                           timeout=120_000)
+    seen = page.evaluate("() => window.__seen")
+    assert seen["path"] <= seen["grid"] and seen["path"] <= seen["plot"], seen
+    names = [n for n in scene_names(page) if n != "/WorldAxes"]  # (viser's own, before anything)
+    first_path = next(k for k, n in enumerate(names) if n.startswith("/solutions/m0/path/"))
+    assert first_path < names.index("/grid") and first_path < names.index("/axes/x"), names
+
+
 def test_second_browser_sees_the_same_scene_and_leaving_releases_the_viewer(server, bunt, new_context,
                                                                            playwright_sync):
     from .helpers import VIEWPORT, Outside, launch
