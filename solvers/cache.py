@@ -65,6 +65,11 @@ def structure_key(spec: Spec) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
+def scope() -> str:
+    """The scope models are looked up in now (:func:`set_scope`)."""
+    return _scope
+
+
 def set_scope(name: str) -> None:
     """Look models up in this scope from now on (a solve process sets its tenant's before solving)."""
     global _scope

@@ -175,6 +175,30 @@ class FirstMesh:
 #: continue from them (bounded: a long-lived process solves many specs)
 _DEFAULT_SOLUTIONS: OrderedDict[str, Solution] = OrderedDict()
 MAX_DEFAULT_SOLUTIONS = 8
+#: the keys of the default solutions this process solved itself (not inherited from a fork server)
+_SOLVED_HERE: list[str] = []
+
+
+def _remember_default(key: str, sol: Solution) -> None:
+    _DEFAULT_SOLUTIONS.pop(key, None)
+    _DEFAULT_SOLUTIONS[key] = sol
+    while len(_DEFAULT_SOLUTIONS) > MAX_DEFAULT_SOLUTIONS:
+        _DEFAULT_SOLUTIONS.popitem(last=False)
+
+
+def default_solution_recipes() -> list[dict[str, Any]]:
+    """The default parameters' solutions this process solved (not those it inherited), as plain data
+    that :func:`learn_default_solution` takes in another process: a fork server keeps them, so that
+    a later job of the spec with other parameters continues from one instead of solving it again.
+    Their keys hold the scope (tenant), the whole spec's hash and the options."""
+    return [{"default_solution": {"key": k, "solution": _DEFAULT_SOLUTIONS[k].model_dump(mode="json")}}
+            for k in _SOLVED_HERE if k in _DEFAULT_SOLUTIONS]
+
+
+def learn_default_solution(recipe: dict[str, Any]) -> None:
+    """Keep a default parameters' solution another process solved (:func:`default_solution_recipes`)."""
+    entry = recipe["default_solution"]
+    _remember_default(str(entry["key"]), Solution.model_validate(entry["solution"]))
 
 
 def continuation(spec: Spec, parameters: dict[str, float], opts: Options, deadline: float,
@@ -190,7 +214,8 @@ def continuation(spec: Spec, parameters: dict[str, float], opts: Options, deadli
     moving = [n for n in spec.parameters if origin[n] != requested[n]]
     if not moving:
         return None, "the requested parameters are the defaults"
-    key = json.dumps([cache.spec_hash(spec), origin, opts.model_dump(mode="json")], sort_keys=True, default=str)
+    key = json.dumps([cache.scope(), cache.spec_hash(spec), origin, opts.model_dump(mode="json")], sort_keys=True,
+                     default=str)
     # the solves' progress, without their documents: they are of other parameters than the job's
     progress = None if progress is None else _without_documents(progress)
     base = _DEFAULT_SOLUTIONS.get(key)
@@ -199,9 +224,8 @@ def continuation(spec: Spec, parameters: dict[str, float], opts: Options, deadli
                                  stage="search: the default parameters")
         if not base.solved:
             return None, f"the default parameters did not solve ({base.status}: {base.message})"
-        _DEFAULT_SOLUTIONS[key] = base
-        while len(_DEFAULT_SOLUTIONS) > MAX_DEFAULT_SOLUTIONS:
-            _DEFAULT_SOLUTIONS.popitem(last=False)
+        _remember_default(key, base)
+        _SOLVED_HERE.append(key)
     done, step, steps, sol = 0.0, 1.0, 0, base
     while done < 1.0 and steps < MAX_STEPS and time.perf_counter() < deadline:
         s = min(1.0, done + step)

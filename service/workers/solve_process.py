@@ -115,14 +115,16 @@ def built(channel: Channel) -> None:
     """Tell the worker what this solve built (for its fork server to build again, when it shares
     built NLPs) and write what it found built to the log."""
     try:
-        from solvers import cache
+        from solvers import cache, search
     except Exception:
         return
     s = cache.stats
     log(f"built models and NLPs: {s['models_built']} models and {s['transcriptions_built']} NLPs built "
         f"here, {s['models_reused']} models and {s['transcriptions_reused']} NLPs found built")
     new = s["models_built"] + s["transcriptions_built"] > 0
-    channel.send({"kind": "built", "stats": dict(s), "recipes": cache.recipes() if new else []})
+    # (and the default parameters' solutions it solved: a later job continues from them)
+    channel.send({"kind": "built", "stats": dict(s),
+                  "recipes": (cache.recipes() if new else []) + search.default_solution_recipes()})
 
 
 def serve_one(channel: Channel, memory_mb: int) -> int:

@@ -16,7 +16,9 @@ descriptors passed with SCM_RIGHTS):
   when a child ends (``S`` as ``Popen.returncode``: negative for a signal);
 * worker -> zygote: ``{"op": "learn", "recipes": [...]}`` (no descriptors): build
   again the models and NLPs a finished job built (:func:`solvers.cache.recipes`,
-  the job's spec validated again), so that later forks inherit them built; at most
+  the job's spec validated again), and keep the default parameters' solutions it
+  solved (:func:`solvers.search.default_solution_recipes`: a later job of the spec with
+  other parameters continues from one), so that later forks inherit them; at most
   ``--max-structures`` are held, the least recently learned dropped first.  The
   zygote answers ``{"learned": N, "held": M, "rss_mb": R}``; forks asked for
   meanwhile wait for the build (a job of that structure would have built it anyway).
@@ -91,10 +93,16 @@ def resident_mb() -> float:
 
 def learn(recipes: list, max_structures: int) -> int:
     """Build what a job built (see the module's docstring); the structures built."""
-    from solvers import cache
+    from solvers import cache, search
 
     n = 0
     for recipe in recipes:
+        if "default_solution" in recipe:  # a continuation's origin, solved by a job
+            try:
+                search.learn_default_solution(recipe)
+            except Exception:
+                traceback.print_exc()
+            continue
         try:
             key = cache.build_recipe(recipe)
         except Exception:  # a spec that no longer validates, a build that fails: nothing to keep

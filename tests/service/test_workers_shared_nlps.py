@@ -119,3 +119,35 @@ def test_a_fork_server_past_its_memory_bound_is_replaced(make_server):
         learned(srv, 0)
         assert "starting a fresh one" in srv.log_path.read_text(errors="replace")
         assert run(c, {"spec": spec("a")})["found"] == 0
+
+
+ROBUST = {"search": {"strategy": "robust"}}
+SOLVES_DEFAULTS = "stage: search: the default parameters"
+
+
+def solved_log(client, body: dict) -> tuple[dict, str]:
+    job = client.post("/jobs", json=body)
+    assert job.status_code == 202, job.text
+    done = wait_for(client, job.json()["id"])
+    assert done["status"] == "succeeded", done
+    return client.get(f"/jobs/{done['id']}/solution").json(), client.get(f"/jobs/{done['id']}/log").text
+
+
+def test_a_later_job_continues_from_the_default_solution_an_earlier_one_solved(make_server):
+    """A robust solve at other parameters than the defaults continues from the defaults' solution: the
+    first job solves it, the fork server keeps it, a later job of the tenant starts from it (its log has
+    the continuation, not the defaults' solve); another tenant's job solves its own."""
+    srv = make_server(workers=1, env={"COSTATE_API_KEYS": f'["alice={ALICE}","bob={BOB}"]', **INFO}).start()
+    alice = srv.client(headers={"X-API-Key": ALICE})
+    bob = srv.client(headers={"X-API-Key": BOB})
+    with alice, bob:
+        _, log = solved_log(alice, {"spec": spec("a"), "parameters": {"x_f": 2.0}, "options": ROBUST})
+        assert SOLVES_DEFAULTS in log and "stage: search: continuation" in log
+        n = learned(srv, 0)
+        doc, log = solved_log(alice, {"spec": spec("a"), "parameters": {"x_f": 3.0}, "options": ROBUST})
+        assert SOLVES_DEFAULTS not in log and "stage: search: continuation" in log, log
+        assert doc["objective"] == pytest.approx(9.0, rel=1e-6)  # u = x_f on [0, 1]
+        assert any("continuation" in o["found_by"] for o in doc["search"]["optima"])
+        _, log = solved_log(bob, {"spec": spec("a"), "parameters": {"x_f": 3.0}, "options": ROBUST})
+        assert SOLVES_DEFAULTS in log  # alice's is held, but not for bob
+        learned(srv, n)
