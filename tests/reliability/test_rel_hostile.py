@@ -186,7 +186,10 @@ def test_hostile_bodies_on_every_submitting_endpoint(hostile_server):
                          {"problem": "brachistochrone", "grid": deep},
                          {"spec": {"phases": deep}, "grid": {"xf": [1.0]}}):
                 r = c.post(path, json=body)
-                assert 400 <= r.status_code < 500, (path, r.status_code, r.text[:300])
+                if path == "/validate" and r.status_code == 200:  # its answer to a bad spec: what is wrong
+                    assert r.json()["valid"] is False and r.json()["issues"], r.text[:300]
+                else:
+                    assert 400 <= r.status_code < 500, (path, r.status_code, r.text[:300])
             for raw in (b'{"problem": "\xff\xfe"}', b"[" * 100_000, gzip.compress(b"{}" * 1000)):
                 r = c.post(path, content=raw, headers={"content-type": "application/json"})
                 assert 400 <= r.status_code < 500, (path, r.status_code, r.text[:300])
