@@ -27,19 +27,19 @@ def standing(store: Store, job: Mapping[str, Any], workers: int) -> dict[str, An
     ahead, running = place["ahead"], place["running"]
     out: dict[str, Any] = {"position": ahead + 1, "queued": place["queued"], "running": running,
                            "workers": workers, "estimated_start_seconds": None, "estimated_finish_seconds": None}
-    own = store.recent_run_seconds(job["problem"])
-    runs = store.recent_run_seconds() if len(own) < MIN_OWN_RUNS else own
-    typical, mine = median(runs), median(own) if len(own) >= MIN_OWN_RUNS else median(runs)
     if workers <= 0:
         out["based_on"] = "no estimate: this service runs no workers of its own (jobs wait for an external executor)"
         return out
-    if typical is None or mine is None:
+    own = store.recent_run_seconds(job["problem"])
+    runs = own if len(own) >= MIN_OWN_RUNS else store.recent_run_seconds()
+    typical = median(runs)
+    if typical is None:
         out["based_on"] = "no estimate yet: no run has finished here"
         return out
     waves = max(0, running + ahead + 1 - workers)
     start = waves * typical / workers
     out["estimated_start_seconds"] = round(start, 1)
-    out["estimated_finish_seconds"] = round(start + mine, 1)
+    out["estimated_finish_seconds"] = round(start + typical, 1)
     whose = f"'{job['problem']}'" if runs is own else "all problems (too few of this one)"
     out["based_on"] = (f"the median wall time ({typical:.3g} s) of the last {len(runs)} finished runs of {whose}, "
                        f"{workers} worker{'s' * (workers != 1)}, {running} running, {ahead} queued ahead")

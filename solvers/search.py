@@ -176,14 +176,14 @@ class FirstMesh:
 _DEFAULT_SOLUTIONS: OrderedDict[str, Solution] = OrderedDict()
 MAX_DEFAULT_SOLUTIONS = 8
 #: the keys of the default solutions this process solved itself (not inherited from a fork server)
-_SOLVED_HERE: list[str] = []
+_SOLVED_HERE: set[str] = set()
 
 
 def _remember_default(key: str, sol: Solution) -> None:
     _DEFAULT_SOLUTIONS.pop(key, None)
     _DEFAULT_SOLUTIONS[key] = sol
     while len(_DEFAULT_SOLUTIONS) > MAX_DEFAULT_SOLUTIONS:
-        _DEFAULT_SOLUTIONS.popitem(last=False)
+        _SOLVED_HERE.discard(_DEFAULT_SOLUTIONS.popitem(last=False)[0])
 
 
 def default_solution_recipes() -> list[dict[str, Any]]:
@@ -192,7 +192,7 @@ def default_solution_recipes() -> list[dict[str, Any]]:
     a later job of the spec with other parameters continues from one instead of solving it again.
     Their keys hold the scope (tenant), the whole spec's hash and the options."""
     return [{"default_solution": {"key": k, "solution": _DEFAULT_SOLUTIONS[k].model_dump(mode="json")}}
-            for k in _SOLVED_HERE if k in _DEFAULT_SOLUTIONS]
+            for k in _DEFAULT_SOLUTIONS if k in _SOLVED_HERE]
 
 
 def learn_default_solution(recipe: dict[str, Any]) -> None:
@@ -225,7 +225,7 @@ def continuation(spec: Spec, parameters: dict[str, float], opts: Options, deadli
         if not base.solved:
             return None, f"the default parameters did not solve ({base.status}: {base.message})"
         _remember_default(key, base)
-        _SOLVED_HERE.append(key)
+        _SOLVED_HERE.add(key)
     done, step, steps, sol = 0.0, 1.0, 0, base
     while done < 1.0 and steps < MAX_STEPS and time.perf_counter() < deadline:
         s = min(1.0, done + step)
